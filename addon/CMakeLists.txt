@@ -1,0 +1,13 @@
+# pytest suites of the Python layer (label "python"). They use the module built here and the
+# model built by `tools/facesketch build-model --out build/model` (setup.sh); with
+# FACESKETCH_REQUIRE_MODEL=1 a missing model fails instead of skipping.
+file(GLOB FACESKETCH_PYTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py)
+foreach(_test ${FACESKETCH_PYTESTS})
+  get_filename_component(_name ${_test} NAME_WE)
+  add_test(NAME python.${_name}
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${_test}
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(python.${_name} PROPERTIES
+    LABELS "python"
+    ENVIRONMENT "FACESKETCH_NATIVE_DIR=${PROJECT_BINARY_DIR}/python;FACESKETCH_MODEL=${PROJECT_BINARY_DIR}/model;FACESKETCH_REQUIRE_MODEL=1;PYTHONDONTWRITEBYTECODE=1")
+endforeach()

@@ -1,0 +1,110 @@
+"""Wavefront OBJ/MTL writing and reading for template-topology meshes (bpy-free).
+
+Vertex k of the mesh is written as OBJ vertex k+1, so the template's vertex order is kept; every
+vertex has exactly one UV (the template is a single chart), written as vt k+1.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".tmp-{path.name}")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_obj(path: os.PathLike | str, vertices: np.ndarray, triangles: np.ndarray,
+              uv: np.ndarray | None = None, mtl_name: str | None = None,
+              material: str = "facesketch_face") -> None:
+    """Write vertices (#V by 3), triangles (#F by 3, 0-based) and per-vertex UVs (#V by 2)."""
+    path = Path(path)
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(triangles, np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+        raise ValueError(f"{path}: vertices must be a finite #V by 3 array")
+    if f.ndim != 2 or f.shape[1] != 3 or f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"{path}: triangles must be #F by 3 indices into the vertices")
+    buf = io.StringIO()
+    buf.write("# FaceSketch face (template topology, mm, +Y up, facing +Z)\n")
+    if mtl_name:
+        buf.write(f"mtllib {mtl_name}\n")
+    np.savetxt(buf, v, fmt="v %.5f %.5f %.5f")
+    if uv is not None:
+        t = np.asarray(uv, np.float64)
+        if t.shape != (len(v), 2):
+            raise ValueError(f"{path}: uv must be #V by 2")
+        np.savetxt(buf, t, fmt="vt %.6f %.6f")
+    if mtl_name:
+        buf.write(f"usemtl {material}\n")
+    buf.write("s 1\n")
+    g = f + 1
+    if uv is not None:
+        np.savetxt(buf, np.repeat(g, 2, axis=1), fmt="f %d/%d %d/%d %d/%d")
+    else:
+        np.savetxt(buf, g, fmt="f %d %d %d")
+    _atomic_write(path, buf.getvalue())
+
+
+def write_mtl(path: os.PathLike | str, texture_name: str, material: str = "facesketch_face") -> None:
+    """A material whose diffuse colour is the texture image."""
+    _atomic_write(Path(path), f"newmtl {material}\nKa 1 1 1\nKd 1 1 1\nKs 0.05 0.05 0.05\n"
+                              f"Ns 10\nillum 2\nmap_Kd {texture_name}\n")
+
+
+def read_obj(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Read vertices, triangles (quads and polygons are fanned) and per-vertex UVs.
+
+    UVs are returned per vertex when every vertex uses a single UV index consistently
+    (template-topology files); otherwise None. Raises ValueError naming the file and line."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such OBJ file")
+    verts, uvs, faces, face_uv = [], [], [], []
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        for ln, line in enumerate(fh, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            try:
+                if parts[0] == "v":
+                    verts.append([float(x) for x in parts[1:4]])
+                elif parts[0] == "vt":
+                    uvs.append([float(x) for x in parts[1:3]])
+                elif parts[0] == "f":
+                    ids = [p.split("/") for p in parts[1:]]
+                    vi = [int(p[0]) for p in ids]
+                    ti = [int(p[1]) if len(p) > 1 and p[1] else 0 for p in ids]
+                    vi = [i - 1 if i > 0 else len(verts) + i for i in vi]
+                    ti = [i - 1 if i > 0 else (len(uvs) + i if i < 0 else -1) for i in ti]
+                    for k in range(1, len(vi) - 1):
+                        faces.append([vi[0], vi[k], vi[k + 1]])
+                        face_uv.append([ti[0], ti[k], ti[k + 1]])
+            except (ValueError, IndexError) as exc:
+                raise ValueError(f"{path}:{ln}: malformed OBJ line: {line.strip()[:60]}") from exc
+    if not verts or not faces:
+        raise ValueError(f"{path}: OBJ has no vertices or no faces")
+    v = np.asarray(verts, np.float64)
+    f = np.asarray(faces, np.int64)
+    if v.shape[1] != 3 or f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"{path}: face index out of range")
+    per_vertex = None
+    if uvs:
+        fu = np.asarray(face_uv, np.int64)
+        if fu.min() >= 0:
+            t = np.asarray(uvs, np.float64)
+            per_vertex = np.full((len(v), 2), np.nan)
+            per_vertex[f.ravel()] = t[fu.ravel()]
+            # Consistent only if no vertex got two different UVs.
+            check = np.zeros_like(per_vertex)
+            check[f.ravel()] = t[fu.ravel()]
+            again = np.full((len(v), 2), np.nan)
+            again[f.ravel()[::-1]] = t[fu.ravel()[::-1]]
+            if not np.allclose(np.nan_to_num(per_vertex), np.nan_to_num(again)):
+                per_vertex = None
+    return v, f, per_vertex

@@ -1,0 +1,64 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <vector>
+
+#include "facesketch/types.h"
+
+namespace facesketch {
+
+/// Vertex positions from per-triangle deformation gradients: the linear step of MeshIK
+/// (paper Eq. 4, argmin_x ‖T x − A‖² + w‖C x − S‖²).
+///
+/// T is the gradient operator of the rest mesh: for triangle j with rest edges E_j = [ē1 ē2]
+/// (3 by 2), T_j(x) = [x2−x1, x3−x1]·(E_jᵀE_j)⁻¹E_jᵀ, weighted by the rest triangle area. C picks
+/// the constrained vertices (soft constraints of weight w, relative to the mean triangle area).
+/// The normal matrix TᵀT + w CᵀC depends only on the rest mesh and the constrained vertex set, so
+/// it is factored once in the constructor and every solve() is two triangular solves per
+/// coordinate (the pattern of geometry-central's HeatMethodDistanceSolver).
+class DeformationGradientSolver {
+ public:
+  /// rest: #V by 3; triangles: #F by 3; constrained: vertex indices (may be empty: then vertex 0
+  /// is softly pinned so the solution is defined up to that translation); constraint_weight > 0.
+  /// Throws std::invalid_argument on bad sizes or indices, facesketch::Error if the factorisation
+  /// fails (e.g. a mesh component without any constraint).
+  DeformationGradientSolver(const Eigen::Ref<const MatrixXdR>& rest,
+                            const Eigen::Ref<const MatrixXiR>& triangles,
+                            const std::vector<int>& constrained, double constraint_weight = 1.0);
+
+  /// gradients: #F by 9 (row-major 3 by 3 per triangle); targets: #C by 3 positions of the
+  /// constrained vertices (ignored when there are none). Returns #V by 3.
+  MatrixXdR solve(const Eigen::Ref<const MatrixXdR>& gradients,
+                  const Eigen::Ref<const MatrixXdR>& targets) const;
+
+  /// Right-hand side Tᵀ·M·A for given gradients (#V by 3), exposed for Gauss–Newton callers.
+  Eigen::MatrixXd gradient_rhs(const Eigen::Ref<const MatrixXdR>& gradients) const;
+  /// Solve the prefactored normal equations for an arbitrary right-hand side (#V by k).
+  Eigen::MatrixXd solve_normal(const Eigen::Ref<const Eigen::MatrixXd>& rhs) const;
+  /// The per-triangle gradient of given vertex positions, T x (#F by 9).
+  MatrixXdR apply_gradient(const Eigen::Ref<const MatrixXdR>& vertices) const;
+
+  int num_vertices() const { return num_vertices_; }
+  int num_triangles() const { return static_cast<int>(area_.size()); }
+  const std::vector<int>& constrained() const { return constrained_; }
+  /// Absolute weight of each constraint row in the normal equations.
+  double constraint_weight() const { return weight_; }
+  /// The sparse operator T (3·#F by #V; row 3j+c is column c of T_j), unweighted.
+  const Eigen::SparseMatrix<double>& gradient_operator() const { return op_; }
+  /// Rest triangle areas (#F), the least-squares weights of the gradient rows.
+  const Eigen::VectorXd& areas() const { return area_; }
+
+ private:
+  int num_vertices_ = 0;
+  std::vector<int> constrained_;
+  double weight_ = 1.0;
+  Eigen::SparseMatrix<double> op_;      // 3F × V
+  Eigen::SparseMatrix<double> op_t_m_;  // V × 3F, Tᵀ·M
+  Eigen::VectorXd area_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+};
+
+}  // namespace facesketch

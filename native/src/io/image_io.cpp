@@ -1,0 +1,70 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <stdexcept>
+
+#include "facesketch/error.h"
+#include "facesketch/io/image.h"
+#include "facesketch/io/read_image.h"
+#include "facesketch/io/write_image.h"
+
+namespace facesketch {
+
+Image::Image(int w, int h, int c, float fill)
+    : width(w),
+      height(h),
+      channels(c),
+      pixels(static_cast<size_t>(std::max(0, w)) * std::max(0, h) * std::max(0, c), fill) {}
+
+Image read_image(const std::string& path) {
+  if (!std::filesystem::is_regular_file(path)) throw Error(path + ": no such image file");
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw Error(path + ": not a readable image (" + OIIO::geterror() + ")");
+  const OIIO::ImageSpec& spec = in->spec();
+  if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0)
+    throw Error(path + ": image is empty");
+  if (spec.width > kMaxImageSide || spec.height > kMaxImageSide)
+    throw Error(path + ": image is " + std::to_string(spec.width) + "x" +
+                std::to_string(spec.height) + ", larger than the supported " +
+                std::to_string(kMaxImageSide) + " pixels per side");
+  Image img(spec.width, spec.height, spec.nchannels);
+  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, img.pixels.data()))
+    throw Error(path + ": cannot decode image (" + in->geterror() + ")");
+  in->close();
+  return img;
+}
+
+void write_image(const Image& image, const std::string& path) {
+  if (image.empty() || image.channels <= 0 ||
+      image.pixels.size() != static_cast<size_t>(image.width) * image.height * image.channels)
+    throw std::invalid_argument("write_image: empty or inconsistent image for " + path);
+  const std::filesystem::path target(path);
+  const std::string tmp = (target.parent_path() / (".tmp-" + target.filename().string())).string();
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) throw Error(path + ": no image writer for this extension (" + OIIO::geterror() + ")");
+  OIIO::ImageSpec spec(image.width, image.height, image.channels, OIIO::TypeDesc::UINT8);
+  std::vector<float> clamped(image.pixels.size());
+  std::transform(image.pixels.begin(), image.pixels.end(), clamped.begin(),
+                 [](float v) { return std::clamp(v, 0.0f, 1.0f); });
+  // Open the temporary under the real extension's writer: pass the format explicitly.
+  if (!out->open(tmp, spec)) {
+    throw Error(path + ": cannot write image (" + out->geterror() + ")");
+  }
+  const bool ok = out->write_image(OIIO::TypeDesc::FLOAT, clamped.data());
+  out->close();
+  if (!ok) {
+    std::remove(tmp.c_str());
+    throw Error(path + ": image write failed");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, target, ec);
+  if (ec) {
+    std::remove(tmp.c_str());
+    throw Error(path + ": cannot move the written image into place (" + ec.message() + ")");
+  }
+}
+
+}  // namespace facesketch

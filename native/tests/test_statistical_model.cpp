@@ -1,0 +1,190 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "facesketch/error.h"
+#include "facesketch/io/array_archive.h"
+#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/prior/deformation_gradients.h"
+#include "facesketch/prior/eigen_surfaces.h"
+#include "facesketch/surface/deformation_gradient_solver.h"
+#include "test_support.h"
+
+using namespace facesketch;
+
+namespace {
+
+// 24 synthetic "subjects" on a grid mesh: smooth random bumps of a few modes.
+TrainingSet synthetic(int n = 24) {
+  MatrixXdR v;
+  MatrixXiR f;
+  test::grid_mesh(7, v, f);
+  TrainingSet t;
+  t.triangles = f;
+  t.uv = v.leftCols(2);
+  t.uv.rowwise() -= t.uv.colwise().minCoeff();
+  t.uv /= t.uv.maxCoeff();
+  const MatrixXdR c = test::random_matrix(n, 4, 42, 0.3);
+  t.vertices.resize(n, 3 * v.rows());
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < v.rows(); ++k) {
+      const double x = v(k, 0), y = v(k, 1);
+      t.vertices(i, 3 * k + 0) = x * (1 + 0.1 * c(i, 0));
+      t.vertices(i, 3 * k + 1) = y * (1 + 0.1 * c(i, 1));
+      t.vertices(i, 3 * k + 2) =
+          v(k, 2) + c(i, 2) * std::cos(0.4 * x) + c(i, 3) * std::sin(0.3 * y);
+    }
+  t.landmark_vertices = {0, 3, 6, 21, 24, 27, 42, 45, 48};
+  for (size_t l = 0; l < t.landmark_vertices.size(); ++l)
+    t.landmark_names.push_back("lm" + std::to_string(l));
+  t.regions = {{"left", {0, 3, 6}}, {"middle", {1, 4, 7}}, {"right", {2, 5, 8}}};
+  for (int i = 0; i < n; ++i) {
+    t.gender.push_back(i % 2);
+    t.ethnicity.push_back((i / 2) % 3);
+  }
+  t.age = Eigen::VectorXd::LinSpaced(n, 20, 70);
+  t.tones = test::random_matrix(n, 3, 43, 0.05);
+  t.tones.array() += 0.5;
+  return t;
+}
+
+std::string temp_path(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("facesketch_test_" + name)).string();
+}
+
+}  // namespace
+
+TEST(StatisticalModel, LandmarkPcaKeepsEnoughVarianceAndReconstructsSubjects) {
+  const TrainingSet t = synthetic();
+  BuildOptions o;
+  o.min_group_size = 4;
+  const StatisticalModel m = build_statistical_model(t, o);
+  EXPECT_GE(m.landmark_pca.explained_variance(), 0.95);
+  // For training data the mean squared PCA residual is exactly the discarded variance (≤ 5%).
+  double residual = 0.0;
+  for (int i = 0; i < m.num_subjects(); ++i) {
+    const Eigen::VectorXd x = m.subject_landmarks.row(i).transpose();
+    residual += (m.landmark_pca.reconstruct(m.landmark_pca.project(x)) - x).squaredNorm();
+  }
+  residual /= m.num_subjects() - 1;
+  const double discarded = m.landmark_pca.total_variance - m.landmark_pca.variances.sum();
+  EXPECT_NEAR(residual, discarded, 1e-9 * m.landmark_pca.total_variance);
+  EXPECT_LE(residual, 0.05 * m.landmark_pca.total_variance + 1e-12);
+  ASSERT_EQ(m.regions.size(), 3u);
+  EXPECT_EQ(m.regions[0].pca.dimension(), 9);
+  // Groups: "all" plus the 6 gender × ethnicity groups of 4 subjects.
+  ASSERT_EQ(m.deformation.size(), 7u);
+  EXPECT_EQ(m.deformation[0].group, "all");
+  EXPECT_EQ(m.deformation_group("male_asian").subjects.size(), 4u);
+  EXPECT_EQ(m.skin_tones.num_components(), 10);
+  for (int i = 0; i < m.skin_tone_likelihood.rows(); ++i)
+    EXPECT_NEAR(m.skin_tone_likelihood.row(i).sum(), 1.0, 1e-9);
+}
+
+TEST(StatisticalModel, DeformationPcaOfTheMeanFaceSubjectsRecoversThem) {
+  const TrainingSet t = synthetic();
+  BuildOptions o;
+  o.deformation_variance = 1.0;
+  const StatisticalModel m = build_statistical_model(t, o);
+  const DeformationPca& all = m.deformation[0];
+  const Eigen::Index nf = m.num_triangles();
+  const DeformationGradientSolver solver(m.mean_vertices, m.triangles, {});
+  for (int i : {0, 5, 17}) {
+    const Eigen::RowVectorXd row = t.vertices.row(i);
+    const MatrixXdR subject = Eigen::Map<const MatrixXdR>(row.data(), m.num_vertices(), 3);
+    const DeformationFeatures f =
+        deformation_features(deformation_gradients(m.mean_vertices, subject, m.triangles));
+    // Through the PCA (all components) and back to vertex positions.
+    const Eigen::VectorXd lr = Eigen::Map<const Eigen::VectorXd>(f.log_rotation.data(), 3 * nf);
+    const Eigen::VectorXd st = Eigen::Map<const Eigen::VectorXd>(f.stretch.data(), 6 * nf);
+    const Eigen::VectorXd lr2 = all.log_rotation.reconstruct(all.log_rotation.project(lr));
+    const Eigen::VectorXd st2 = all.stretch.reconstruct(all.stretch.project(st));
+    const MatrixXdR grads =
+        compose_deformation_gradients(Eigen::Map<const MatrixXdR>(lr2.data(), nf, 3),
+                                      Eigen::Map<const MatrixXdR>(st2.data(), nf, 6));
+    MatrixXdR x = solver.solve(grads, MatrixXdR(0, 3));
+    x.rowwise() += subject.colwise().mean() - x.colwise().mean();
+    EXPECT_LT((x - subject).cwiseAbs().maxCoeff(), 1e-6) << "subject " << i;
+  }
+  const EigenSurfaces e = eigen_surfaces(all, 5, 1.0);
+  EXPECT_EQ(e.count(), 6);
+  EXPECT_LT((e.log_rotation.row(0).transpose() - all.log_rotation.mean).norm(), 1e-15);
+  EXPECT_NEAR((e.stretch.row(1).transpose() - all.stretch.mean).norm(),
+              std::sqrt(all.stretch.variances(0)), 1e-9);
+}
+
+TEST(StatisticalModel, FileRoundTripsExactly) {
+  const TrainingSet t = synthetic();
+  StatisticalModel m = build_statistical_model(t);
+  m.metadata_json = "{\"seed\": 1}";
+  const std::string path = temp_path("roundtrip.fsm");
+  save_statistical_model(m, path);
+  const StatisticalModel r = load_statistical_model(path);
+  EXPECT_EQ(r.mean_vertices, m.mean_vertices);
+  EXPECT_EQ(r.triangles, m.triangles);
+  EXPECT_EQ(r.landmark_vertices, m.landmark_vertices);
+  EXPECT_EQ(r.landmark_names, m.landmark_names);
+  EXPECT_EQ(r.landmark_pca.components, m.landmark_pca.components);
+  EXPECT_EQ(r.deformation.size(), m.deformation.size());
+  EXPECT_EQ(r.deformation.back().stretch.components, m.deformation.back().stretch.components);
+  EXPECT_EQ(r.regions[1].name, "middle");
+  EXPECT_EQ(r.skin_tones.covariances, m.skin_tones.covariances);
+  EXPECT_EQ(r.skin_tone_likelihood, m.skin_tone_likelihood);
+  EXPECT_EQ(r.metadata_json, m.metadata_json);
+  EXPECT_EQ(ArrayArchive::peek_version(path), StatisticalModel::kFormatVersion);
+  std::remove(path.c_str());
+}
+
+TEST(StatisticalModel, RejectsTruncatedCorruptedAndOtherVersionFiles) {
+  const StatisticalModel m = build_statistical_model(synthetic());
+  const std::string path = temp_path("corrupt.fsm");
+  save_statistical_model(m, path);
+  std::vector<char> bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  auto write = [&](const std::vector<char>& b) {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(b.data(), static_cast<std::streamsize>(b.size()));
+  };
+  auto expect_error = [&](const std::string& fragment) {
+    try {
+      load_statistical_model(path);
+      ADD_FAILURE() << "no error for " << fragment;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    }
+  };
+  write(std::vector<char>(bytes.begin(), bytes.begin() + bytes.size() / 2));
+  expect_error("truncated");
+  std::vector<char> flipped = bytes;
+  flipped[flipped.size() / 2] ^= 0x5a;
+  write(flipped);
+  expect_error("corrupted");
+  std::vector<char> other = bytes;
+  other[8] = 7;  // format version field
+  write(other);
+  expect_error("version 7");
+  write({'n', 'o', 'p', 'e'});
+  expect_error("not a FaceSketch model file");
+  std::remove(path.c_str());
+  expect_error("cannot open");
+}
+
+TEST(StatisticalModel, RejectsInconsistentTrainingSets) {
+  TrainingSet t = synthetic();
+  t.gender[3] = 2;
+  EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
+  t = synthetic();
+  t.landmark_vertices[0] = 1000;
+  EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
+  t = synthetic();
+  t.tones.conservativeResize(3, 3);
+  EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
+}
