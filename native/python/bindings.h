@@ -14,5 +14,6 @@ void bind_io(py::module_& m);
 void bind_prior(py::module_& m);
 void bind_surface(py::module_& m);
 void bind_texture(py::module_& m);
+void bind_landmarks(py::module_& m);
 
 }  // namespace facesketch::python

@@ -18,6 +18,7 @@ PYBIND11_MODULE(_facesketch, m) {
   });
   facesketch::python::bind_io(m);
   facesketch::python::bind_prior(m);
+  facesketch::python::bind_landmarks(m);
   facesketch::python::bind_surface(m);
   facesketch::python::bind_texture(m);
 }

@@ -23,6 +23,8 @@ class CliError(Exception):
 
 def _model_paths(model: str | None) -> tuple[Path, Path]:
     d = Path(model_dir(model))
+    if d.is_file() and d.suffix != ".fsm":
+        raise CliError(f"{d}: not a model file (expected a model directory or a .fsm file)")
     f = d / "model.fsm" if d.is_dir() or not d.suffix else d
     if f.suffix == ".fsm":
         d = f.parent
@@ -123,32 +125,123 @@ def cmd_info(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    fs = _native.load()
-    _, f = _model_paths(args.model)
-    rows = []
-    times = []
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        fs.load_statistical_model(str(f))
-        times.append((time.perf_counter() - t0) * 1000.0)
-    rows.append(("model load", statistics.median(times)))
-    if args.build:
-        from . import dataset
+    from . import bench
 
-        import tempfile
-
-        with tempfile.TemporaryDirectory() as tmp:
-            report = dataset.build(data=data_dir(args.data), out=tmp, progress=None)
-        for k, v in report["timings_ms"].items():
-            rows.append((f"build-model: {k}", v))
-    print(f"{'stage':40s} {'median ms':>10s}")
-    for name, ms in rows:
-        print(f"{name:40s} {ms:10.1f}")
+    try:
+        bench.run(model=args.model, repeat=args.repeat, build=args.build, data=args.data,
+                  scaling=not args.no_scaling)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
     return 0
 
 
+def _write_outputs(out: Path, files: dict[str, bytes | str]) -> None:
+    """Write every output into a temporary folder beside ``out``, then move them in: a failure
+    leaves nothing half-written."""
+    import os
+    import shutil
+    import tempfile
+
+    out = out.resolve()
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".facesketch-", dir=out.parent))
+    except OSError as exc:
+        raise CliError(f"{out}: cannot write the output directory ({exc.strerror})") from exc
+    try:
+        for name, data in files.items():
+            target = tmp / name
+            if isinstance(data, str):
+                target.write_text(data, encoding="utf-8")
+            else:
+                target.write_bytes(data)
+        out.mkdir(parents=True, exist_ok=True)
+        for name in files:
+            os.replace(tmp / name, out / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def cmd_reconstruct(args) -> int:
+    from . import landmark_file, obj, reconstruct
+
+    t0 = time.perf_counter()
+    settings = reconstruct.Settings(gender=args.gender, ethnicity=args.ethnicity,
+                                    skin_tone=args.skin_tone, method=args.method,
+                                    projection=args.projection)
+    settings.validate()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"{out}: --out exists and is not a directory")
+    lf = landmark_file.read(args.landmarks)
+    try:
+        rec = reconstruct.Reconstructor(args.model)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
+    t_load = time.perf_counter()
+    try:
+        result = rec.reconstruct(lf, settings)
+    except ValueError as exc:
+        raise CliError(f"{args.landmarks}: {exc}") from exc
+    t_tex = time.perf_counter()
+    files: dict[str, bytes | str] = {}
+
+    report = {"format": "facesketch.report", "version": 1, "input": str(Path(args.landmarks).resolve()),
+              "model_file": str(rec.model_file)}
+    report.update(result.report)
+    if not args.no_texture:
+        # Texture synthesis (paper section 7) lands with the texture issue; until then the face
+        # carries the training set's mean texture, and the report says so.
+        files["face_texture.png"] = (rec.model_dir / "mean_texture.png").read_bytes()
+        report["texture"] = {"method": "mean_texture",
+                             "note": "region search and Poisson blending are not implemented yet"}
+    timings = {"load": round((t_load - t0) * 1000.0, 3)}
+    timings.update(result.timings_ms)
+    timings["texture"] = round((time.perf_counter() - t_tex) * 1000.0, 3)
+    mtl = None if args.no_texture else "face.mtl"
+    files["face.obj"] = obj.obj_text(result.vertices, rec.triangles, rec.uv, mtl_name=mtl)
+    if mtl:
+        files["face.mtl"] = obj.mtl_text("face_texture.png")
+    files["landmarks3d.json"] = reconstruct.dumps(reconstruct.landmarks3d_json(
+        result.landmarks3d, list(rec.model.landmark_names), lf.observed))
+    timings["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
+    report["timings_ms"] = timings
+    files["report.json"] = reconstruct.dumps(report)
+    _write_outputs(Path(args.out), files)
+    return 0
+
+
+# ---- evaluate (accuracy on the held-out faces; see evaluate.py) -------------------------
+def cmd_evaluate(args) -> int:
+    from . import evaluate
+    from .paths import REPO_DIR
+
+    out = Path(args.out) if args.out else REPO_DIR / "build" / "evaluation"
+    # Full runs write the figures into docs/; partial runs beside the results; --quick none.
+    if args.quick:
+        figures = None
+    elif args.subjects is None:
+        figures = REPO_DIR / "docs"
+    else:
+        figures = out / "figures"
+    try:
+        evaluate.evaluate(model=args.model, out=out, n_subjects=args.subjects, quick=args.quick,
+                          figures_dir=figures)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
+    return 0
+# ---- end evaluate ------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with INTERFACE.md's error contract: one line on stderr, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="facesketch", description=__doc__.splitlines()[0])
+    p = _Parser(prog="facesketch", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build-model", help="build the dataset and the statistical model")
     b.add_argument("--data", help="open data directory (default $FACESKETCH_DATA, else ../shared/data)")
@@ -160,12 +253,32 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="one JSON object (INTERFACE.md)")
     i.add_argument("--model", help="model directory or file (default build/model)")
     i.set_defaults(func=cmd_info)
+    r = sub.add_parser("reconstruct", help="sketch landmarks -> textured 3D face")
+    r.add_argument("landmarks", help="landmark file (INTERFACE.md)")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--model", help="model directory or file (default build/model)")
+    r.add_argument("--gender", default="female", help="female|male")
+    r.add_argument("--ethnicity", default="european", help="european|african|asian")
+    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9")
+    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean")
+    r.add_argument("--projection", default=None, help="perspective|parallel (overrides the file)")
+    r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
+    r.set_defaults(func=cmd_reconstruct)
     be = sub.add_parser("bench", help="timing table (medians)")
     be.add_argument("--model", help="model directory or file (default build/model)")
-    be.add_argument("--repeat", type=int, default=7)
+    be.add_argument("--repeat", type=int, default=15)
+    be.add_argument("--no-scaling", action="store_true", help="skip the 8k-vertex template")
     be.add_argument("--build", action="store_true", help="also time build-model from the raw data")
     be.add_argument("--data", help="open data directory for --build")
     be.set_defaults(func=cmd_bench)
+    # ---- evaluate
+    ev = sub.add_parser("evaluate", help="accuracy table on the held-out faces (paper section 8)")
+    ev.add_argument("--model", help="model directory or file (default build/model)")
+    ev.add_argument("--out", help="output directory (default build/evaluation)")
+    ev.add_argument("--subjects", type=int, default=None, help="first N held-out subjects (30)")
+    ev.add_argument("--quick", action="store_true", help="5 subjects, 1 px noise only, no figures")
+    ev.set_defaults(func=cmd_evaluate)
+    # ---- end evaluate
     return p
 
 

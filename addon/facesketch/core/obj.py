@@ -23,7 +23,14 @@ def write_obj(path: os.PathLike | str, vertices: np.ndarray, triangles: np.ndarr
               uv: np.ndarray | None = None, mtl_name: str | None = None,
               material: str = "facesketch_face") -> None:
     """Write vertices (#V by 3), triangles (#F by 3, 0-based) and per-vertex UVs (#V by 2)."""
-    path = Path(path)
+    _atomic_write(Path(path), obj_text(vertices, triangles, uv, mtl_name, material, where=str(path)))
+
+
+def obj_text(vertices: np.ndarray, triangles: np.ndarray, uv: np.ndarray | None = None,
+             mtl_name: str | None = None, material: str = "facesketch_face",
+             where: str = "face.obj") -> str:
+    """The OBJ text of write_obj()."""
+    path = where
     v = np.asarray(vertices, np.float64)
     f = np.asarray(triangles, np.int64)
     if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
@@ -48,13 +55,18 @@ def write_obj(path: os.PathLike | str, vertices: np.ndarray, triangles: np.ndarr
         np.savetxt(buf, np.repeat(g, 2, axis=1), fmt="f %d/%d %d/%d %d/%d")
     else:
         np.savetxt(buf, g, fmt="f %d %d %d")
-    _atomic_write(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def mtl_text(texture_name: str, material: str = "facesketch_face") -> str:
+    """A material whose diffuse colour is the texture image."""
+    return (f"newmtl {material}\nKa 1 1 1\nKd 1 1 1\nKs 0.05 0.05 0.05\n"
+            f"Ns 10\nillum 2\nmap_Kd {texture_name}\n")
 
 
 def write_mtl(path: os.PathLike | str, texture_name: str, material: str = "facesketch_face") -> None:
-    """A material whose diffuse colour is the texture image."""
-    _atomic_write(Path(path), f"newmtl {material}\nKa 1 1 1\nKd 1 1 1\nKs 0.05 0.05 0.05\n"
-                              f"Ns 10\nillum 2\nmap_Kd {texture_name}\n")
+    """Write mtl_text() atomically."""
+    _atomic_write(Path(path), mtl_text(texture_name, material))
 
 
 def read_obj(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

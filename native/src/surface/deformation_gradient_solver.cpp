@@ -96,6 +96,19 @@ Eigen::MatrixXd DeformationGradientSolver::solve_normal(
   return x;
 }
 
+Eigen::MatrixXd DeformationGradientSolver::half_solve(
+    const Eigen::Ref<const Eigen::MatrixXd>& rhs) const {
+  if (rhs.rows() != num_vertices_)
+    throw std::invalid_argument("DeformationGradientSolver: right-hand side has wrong size");
+  Eigen::MatrixXd z = ldlt_.permutationP() * rhs;
+  ldlt_.matrixL().solveInPlace(z);
+  const Eigen::VectorXd d = ldlt_.vectorD();
+  if ((d.array() <= 0.0).any())
+    throw Error("DeformationGradientSolver: matrix is not positive definite");
+  z = d.cwiseSqrt().cwiseInverse().asDiagonal() * z;
+  return z;
+}
+
 MatrixXdR DeformationGradientSolver::solve(const Eigen::Ref<const MatrixXdR>& gradients,
                                            const Eigen::Ref<const MatrixXdR>& targets) const {
   Eigen::MatrixXd rhs = gradient_rhs(gradients);

@@ -38,6 +38,11 @@ class DeformationGradientSolver {
   Eigen::MatrixXd gradient_rhs(const Eigen::Ref<const MatrixXdR>& gradients) const;
   /// Solve the prefactored normal equations for an arbitrary right-hand side (#V by k).
   Eigen::MatrixXd solve_normal(const Eigen::Ref<const Eigen::MatrixXd>& rhs) const;
+  /// Z = D^-½ L⁻¹ P·rhs for the factorisation N = Pᵀ L D Lᵀ P, so that rhsᵀ N⁻¹ rhs = ZᵀZ at the
+  /// cost of one triangular solve (used for Gauss–Newton Schur complements). rhs: #V by k.
+  Eigen::MatrixXd half_solve(const Eigen::Ref<const Eigen::MatrixXd>& rhs) const;
+  /// Tᵀ·M (#V by 3·#F): right-hand sides for many gradient fields at once.
+  const Eigen::SparseMatrix<double>& weighted_transpose() const { return op_t_m_; }
   /// The per-triangle gradient of given vertex positions, T x (#F by 9).
   MatrixXdR apply_gradient(const Eigen::Ref<const MatrixXdR>& vertices) const;
 

@@ -1,0 +1,108 @@
+"""``tools/facesketch bench``: median timings per stage (benchmarks, not tests). bpy-free."""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+
+import numpy as np
+
+from . import reconstruct as _rec
+
+
+def _median_ms(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000.0)
+    return statistics.median(times)
+
+
+def subdivide(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Midpoint subdivision (every triangle into 4). Original vertices keep their indices; the
+    returned ``edges`` (#E by 2) give each new vertex's parents, so any per-vertex field (a
+    subject's positions) subdivides the same way."""
+    tri = np.asarray(triangles)
+    e = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    edges, inv = np.unique(e, axis=0, return_inverse=True)
+    inv = inv.reshape(3, -1).T + len(vertices)  # midpoint ids of edges (01, 12, 20)
+    v = np.concatenate([vertices, 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])])
+    a, b, c = tri.T
+    ab, bc, ca = inv.T
+    f = np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
+                        np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
+    return v, f.astype(np.int32), edges
+
+
+def run(model: str | None = None, repeat: int = 15, build: bool = False, data: str | None = None,
+        scaling: bool = True, print_fn=print) -> list[tuple[str, float]]:
+    rows: list[tuple[str, float]] = []
+    t0 = time.perf_counter()
+    rec = _rec.Reconstructor(model)
+    fs = rec.fs
+    rows.append(("model load (Reconstructor, first)", (time.perf_counter() - t0) * 1000.0))
+    rows.append(("model file load (median)",
+                 _median_ms(lambda: fs.load_statistical_model(str(rec.model_file)), max(3, repeat // 3))))
+    held = np.load(rec.model_dir / "dataset" / "heldout_vertices.npy")
+    x = held[0][rec.landmark_vertices]
+    from . import landmark_file
+
+    f = 0.7 * 1024 * 650 / 200
+    cam = fs.Camera(fs.Projection.PERSPECTIVE, f, (512.0, 512.0), 1024, 1024)
+    uv = np.asarray(fs.LandmarkEstimator.project(x, cam, np.array([0.0, 0.0, 650.0]), 0.0))
+    lf = landmark_file.parse({"format": "facesketch.landmarks", "version": 1,
+                              "image": {"width": 1024, "height": 1024},
+                              "camera": {"model": "perspective", "focal_length_px": f},
+                              "points": uv.tolist()}, "bench")
+    rows.append(("landmarks -> 3D landmarks (perspective)", _median_ms(lambda: rec.landmarks3d(lf), repeat)))
+    rows.append(("landmarks -> 3D landmarks (parallel)",
+                 _median_ms(lambda: rec.landmarks3d(lf, "parallel"), repeat)))
+    lm3 = np.asarray(rec.landmarks3d(lf).landmarks)
+    s = _rec.Settings()
+    rec.surface(lm3, "meshik", s)  # prepares the group's eigen-surfaces once
+    for m in _rec.METHODS:
+        rows.append((f"3D landmarks -> mesh ({m})", _median_ms(lambda m=m: rec.surface(lm3, m, s), repeat)))
+    rows.append(("SurfaceSolver factorisation",
+                 _median_ms(lambda: fs.SurfaceSolver(rec.mean, rec.triangles, rec.landmark_vertices), 5)))
+    rows.append(("eigen-surfaces prepare (one group)",
+                 _median_ms(lambda: rec.solver.prepare(fs.eigen_surfaces(rec.model.deformation_group(s.group))), 5)))
+    if scaling:
+        rows.extend(_scaling(rec, repeat))
+    if build:
+        from . import dataset
+        from .paths import data_dir
+
+        with tempfile.TemporaryDirectory() as tmp:
+            report = dataset.build(data=data_dir(data), out=tmp, progress=None)
+        for k, v in report["timings_ms"].items():
+            rows.append((f"build-model: {k}", v))
+    print_fn(f"{'stage':52s} {'median ms':>10s}")
+    for name, ms in rows:
+        print_fn(f"{name:52s} {ms:10.2f}")
+    return rows
+
+
+def _scaling(rec, repeat: int) -> list[tuple[str, float]]:
+    """The same MeshIK solve on a 4x subdivided template (about 8k vertices)."""
+    fs = rec.fs
+    tv = np.load(rec.model_dir / "dataset" / "train_vertices.npy")
+    v2, f2, edges = subdivide(rec.mean, rec.triangles)
+    subs = np.concatenate([tv, 0.5 * (tv[:, edges[:, 0]] + tv[:, edges[:, 1]])], axis=1)
+    m = rec.model
+    model2 = fs.build_statistical_model(
+        vertices=subs.reshape(len(tv), -1), triangles=f2, uv=np.zeros((len(v2), 2)),
+        landmark_vertices=rec.landmark_vertices, landmark_names=list(m.landmark_names),
+        regions=[("all", list(range(len(rec.landmark_vertices))))],
+        gender=list(m.subject_gender), ethnicity=list(m.subject_ethnicity),
+        age=np.asarray(m.subject_age), tones=np.asarray(m.subject_tones), skin_tone_components=3)
+    mean2 = np.asarray(model2.mean_vertices)
+    solver = fs.SurfaceSolver(mean2, f2, rec.landmark_vertices)
+    ex = solver.prepare(fs.eigen_surfaces(model2.deformation_group("female_european")))
+    held = np.load(rec.model_dir / "dataset" / "heldout_vertices.npy")
+    targets = held[0][rec.landmark_vertices]
+    label = f"3D landmarks -> mesh (meshik, {len(v2)} vertices)"
+    return [(label, _median_ms(lambda: solver.solve(ex, targets), max(3, repeat // 3))),
+            (f"SurfaceSolver factorisation ({len(v2)} vertices)",
+             _median_ms(lambda: fs.SurfaceSolver(mean2, f2, rec.landmark_vertices), 3))]

@@ -1,0 +1,184 @@
+"""Sketch landmarks -> 3D landmarks -> face surface (paper sections 5 and 6.1), bpy-free.
+
+:class:`Reconstructor` loads the model once and keeps everything that can be prepared — the
+landmark estimator, the prefactored MeshIK solver and the per-group eigen-surfaces — so the
+add-on can re-solve live while landmarks are dragged.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import landmark_file as _lf
+from . import native as _native
+from .paths import model_dir as _model_dir
+
+GENDERS = ("female", "male")
+ETHNICITIES = ("european", "african", "asian")
+METHODS = ("meshik", "rbf", "linear", "mean")
+#: Gender x ethnicity groups with fewer training subjects use the overall deformation model.
+MIN_GROUP_SIZE = 8
+#: Landmark noise variance (mm^2) of the linear baseline's MAP fit.
+LINEAR_NOISE_MM2 = 1.0
+
+
+@dataclass
+class Settings:
+    """What the user chose (INTERFACE.md option words)."""
+
+    gender: str = "female"
+    ethnicity: str = "european"
+    skin_tone: int = 0
+    method: str = "meshik"
+    projection: str | None = None  # None: the file's camera model
+
+    def validate(self) -> None:
+        if self.gender not in GENDERS:
+            raise ValueError(f"unknown gender {self.gender!r} (expected {' or '.join(GENDERS)})")
+        if self.ethnicity not in ETHNICITIES:
+            raise ValueError(f"unknown ethnicity {self.ethnicity!r} "
+                             f"(expected {', '.join(ETHNICITIES)})")
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r} (expected {', '.join(METHODS)})")
+        if self.projection not in (None,) + _lf.PROJECTIONS:
+            raise ValueError(f"unknown projection {self.projection!r} (expected perspective or parallel)")
+        if isinstance(self.skin_tone, bool) or not isinstance(self.skin_tone, int) \
+                or not 0 <= self.skin_tone <= 9:
+            raise ValueError(f"skin tone must be an integer 0..9, got {self.skin_tone!r}")
+
+    @property
+    def group(self) -> str:
+        return f"{self.gender}_{self.ethnicity}"
+
+
+@dataclass
+class Result:
+    """A reconstruction: 3D landmarks, the surface and what was done."""
+
+    landmarks3d: np.ndarray    # 83 by 3 mm
+    vertices: np.ndarray       # #V by 3 mm
+    report: dict = field(default_factory=dict)
+    timings_ms: dict = field(default_factory=dict)
+
+
+class Reconstructor:
+    """The model plus its prepared solvers."""
+
+    def __init__(self, model: str | Path | None = None):
+        t0 = time.perf_counter()
+        self.fs = _native.load()
+        d = Path(_model_dir(model))
+        if d.is_file() and d.suffix != ".fsm":
+            raise FileNotFoundError(f"{d}: not a model file (expected a model directory or a .fsm file)")
+        f = d / "model.fsm" if d.suffix != ".fsm" else d
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: model file not found; build it with "
+                                    "`tools/facesketch build-model`")
+        self.model_file = f
+        self.model_dir = f.parent
+        self.model = self.fs.load_statistical_model(str(f))
+        m = self.model
+        self.mean = np.asarray(m.mean_vertices)
+        self.triangles = np.asarray(m.triangles)
+        self.uv = np.asarray(m.uv)
+        self.landmark_vertices = list(m.landmark_vertices)
+        self.estimator = self.fs.LandmarkEstimator(m.landmark_pca)
+        self.solver = self.fs.SurfaceSolver(self.mean, self.triangles, self.landmark_vertices)
+        self._examples: dict[str, object] = {}
+        self._groups = {d_.group: d_ for d_ in m.deformation}
+        self.load_ms = (time.perf_counter() - t0) * 1000.0
+
+    # ---- 3D landmarks (section 5)
+    def camera(self, lf: _lf.LandmarkFile, projection: str | None = None):
+        proj = projection or lf.projection
+        p = self.fs.Projection.PERSPECTIVE if proj == "perspective" else self.fs.Projection.PARALLEL
+        return self.fs.Camera(p, float(lf.focal_length_px), tuple(map(float, lf.principal_point)),
+                              int(lf.width), int(lf.height))
+
+    def landmarks3d(self, lf: _lf.LandmarkFile, projection: str | None = None):
+        pts = np.where(lf.observed[:, None], lf.points, 0.0)
+        return self.estimator.estimate(pts, [bool(o) for o in lf.observed], self.camera(lf, projection))
+
+    # ---- surfaces (section 6.1 and the baselines)
+    def group_for(self, settings: Settings) -> tuple[str, bool]:
+        g = self._groups.get(settings.group)
+        if g is not None and len(g.subjects) >= MIN_GROUP_SIZE:
+            return settings.group, False
+        return "all", True
+
+    def examples(self, group: str):
+        if group not in self._examples:
+            self._examples[group] = self.solver.prepare(self.fs.eigen_surfaces(self._groups[group]))
+        return self._examples[group]
+
+    def surface(self, landmarks: np.ndarray, method: str, settings: Settings) -> tuple[np.ndarray, dict]:
+        fs = self.fs
+        info: dict = {"method": method}
+        if method == "meshik":
+            group, fallback = self.group_for(settings)
+            r = self.solver.solve(self.examples(group), landmarks)
+            info.update(group=group, group_fallback=fallback, iterations=r.iterations,
+                        converged=r.converged, landmark_rms_mm=round(r.landmark_rms_mm, 4),
+                        energy=[round(e, 4) for e in r.energy],
+                        eigen_surfaces=self.examples(group).count)
+            return np.asarray(r.vertices), info
+        if method == "linear":
+            v = fs.linear_landmark_fit(self.model.vertex_pca, self.landmark_vertices, landmarks,
+                                       LINEAR_NOISE_MM2)
+            info["vertex_pca_components"] = self.model.vertex_pca.num_components
+            return np.asarray(v), info
+        # mean and rbf start from the mean face similarity-aligned to the landmarks.
+        t = fs.similarity_transform(self.mean[self.landmark_vertices], landmarks, True)
+        aligned = np.asarray(t.apply(self.mean))
+        info["similarity_scale"] = round(t.scale, 5)
+        if method == "mean":
+            return aligned, info
+        v = fs.rbf_deformation(aligned, aligned[self.landmark_vertices], landmarks)
+        info["kernel"] = "biharmonic r, affine term"
+        return np.asarray(v), info
+
+    # ---- all of it
+    def reconstruct(self, lf: _lf.LandmarkFile, settings: Settings) -> Result:
+        settings.validate()
+        timings = {}
+        t0 = time.perf_counter()
+        est = self.landmarks3d(lf, settings.projection)
+        t1 = time.perf_counter()
+        timings["landmarks3d"] = round((t1 - t0) * 1000.0, 3)
+        lm3 = np.asarray(est.landmarks)
+        verts, sinfo = self.surface(lm3, settings.method, settings)
+        timings["surface"] = round((time.perf_counter() - t1) * 1000.0, 3)
+        projection = settings.projection or lf.projection
+        report = {
+            "settings": {"gender": settings.gender, "ethnicity": settings.ethnicity,
+                         "skin_tone": settings.skin_tone, "method": settings.method,
+                         "projection": projection},
+            "landmarks3d": {
+                "placed": lf.placed, "iterations": est.iterations, "converged": est.converged,
+                "reprojection_rms_px": round(est.reprojection_rms_px, 4),
+                "ppca_sigma2_mm2": round(est.sigma2, 5),
+                "camera_from_file": lf.camera_in_file, "projection": projection,
+                "focal_length_px": round(lf.focal_length_px, 3) if projection == "perspective" else None,
+                "principal_point": list(lf.principal_point),
+                "camera_centre_mm": [round(float(c), 3) for c in est.camera_centre],
+                "parallel_scale_px_per_mm": round(est.parallel_scale, 6) if projection == "parallel" else None,
+            },
+            "surface": sinfo,
+        }
+        return Result(landmarks3d=lm3, vertices=verts, report=report, timings_ms=timings)
+
+
+def landmarks3d_json(lm3: np.ndarray, names: list[str], observed: np.ndarray) -> dict:
+    return {"format": "facesketch.landmarks3d", "version": 1, "units": "mm",
+            "frame": "model: +Y up, the face looks toward +Z",
+            "names": list(names), "placed": [bool(o) for o in observed],
+            "points": np.round(lm3, 4).tolist()}
+
+
+def dumps(doc: dict) -> str:
+    return json.dumps(doc, indent=1) + "\n"

@@ -1,0 +1,78 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "facesketch/landmarks/camera.h"
+#include "facesketch/prior/pca.h"
+#include "facesketch/types.h"
+
+namespace facesketch {
+
+struct LandmarkEstimatorOptions {
+  int max_iterations = 200;
+  double tolerance = 1e-6;  ///< stop when the energy changes by less than tolerance·(1 + |E|)
+};
+
+/// The 3D landmarks estimated from one sketch.
+struct LandmarkEstimate {
+  MatrixXdR landmarks;            ///< #L by 3, mm, model frame
+  Eigen::VectorXd coefficients;   ///< PPCA latent f (#K)
+  Eigen::Vector3d camera_centre;  ///< C in the model frame (perspective); (Cx, Cy, 0) for parallel
+  double parallel_scale = 0.0;    ///< s, pixels per mm (parallel only)
+  double sigma2 = 0.0;            ///< PPCA noise variance σ² at convergence (mm²)
+  double reprojection_rms_px = 0.0;  ///< over the observed landmarks
+  int iterations = 0;
+  bool converged = false;
+  std::vector<double> energy;  ///< negative PPCA log-likelihood of the observations per iteration
+};
+
+/// 3D facial landmarks from 2D sketch landmarks (paper section 5).
+///
+/// The model frame's landmarks x are PPCA-distributed (Tipping & Bishop): x = μ + W f + ε with
+/// f ~ N(0, I), ε ~ N(0, σ²I), W = U_q (Λ_q − σ²_ML I)^½ from the landmark PCA α_LM. Starting from
+/// the mean landmarks, each iteration (1) moves x, y of every placed landmark so that it projects
+/// onto its 2D point at its current depth — the paper's update x ← x − α_x·z/d, y ← y − α_y·z/d,
+/// which it reaches in one step — (2) treats z (and every coordinate of unplaced landmarks) as
+/// missing and re-estimates f by the PPCA E-step, σ² by the M-step (floored at σ²_ML), and so all
+/// 3D coordinates, and (3) re-fits the camera centre (perspective: Gauss–Newton on C; parallel:
+/// linear least squares on s and C), which is how the unknown scale and position of the sketch
+/// in the image are estimated together with the depth. (Scaling the face about the camera
+/// centre changes no projection, so the absolute size comes from the prior alone: expect the
+/// size error of the prior, a few per cent.) The E-step is over-relaxed (ω = 1.5), which shortens
+/// the slow linear tail of the alternation along that size/distance direction. It stops when the
+/// negative log-likelihood of the observations changes by less than the tolerance, or at the
+/// iteration cap. The placed landmarks finally keep the x, y of their viewing rays at the PPCA
+/// depth (reprojection error 0 for them); unplaced ones are the PPCA's prediction.
+///
+/// Construct once per model (precomputes W); estimate() is cheap (< 1 ms for 83 landmarks).
+class LandmarkEstimator {
+ public:
+  /// landmark_pca: PCA of #L·3 coordinates (x0 y0 z0 x1 ...). Throws std::invalid_argument if its
+  /// dimension is not a multiple of 3 or it has no components.
+  explicit LandmarkEstimator(const Pca& landmark_pca);
+
+  /// points: #L by 2 pixels; observed: #L flags (false = not placed, the point is ignored).
+  /// Throws std::invalid_argument for wrong sizes, non-finite placed points, fewer than 3 placed
+  /// landmarks, placed landmarks that are all identical or collinear, a bad camera (size ≤ 0,
+  /// perspective focal length ≤ 0).
+  LandmarkEstimate estimate(const Eigen::Ref<const MatrixXdR>& points,
+                            const std::vector<bool>& observed, const Camera& camera,
+                            const LandmarkEstimatorOptions& options = {}) const;
+
+  /// Project #L by 3 model-frame points with a camera (centre C or parallel scale s): #L by 2.
+  static MatrixXdR project(const Eigen::Ref<const MatrixXdR>& points, const Camera& camera,
+                           const Eigen::Vector3d& centre, double parallel_scale);
+
+  int num_landmarks() const { return num_landmarks_; }
+  double sigma2_ml() const { return sigma2_ml_; }
+
+ private:
+  int num_landmarks_ = 0;
+  Eigen::VectorXd mean_;
+  Eigen::MatrixXd w_;  // D × q
+  double sigma2_ml_ = 0.0;
+};
+
+}  // namespace facesketch
