@@ -44,16 +44,19 @@ void bind_landmarks(py::module_& m) {
           "estimate",
           [](const LandmarkEstimator& e, const Eigen::Ref<const MatrixXdR>& points,
              const std::vector<bool>& observed, const Camera& camera, int max_iterations,
-             double tolerance) {
+             double tolerance, const Eigen::VectorXd& prior_mean) {
             LandmarkEstimatorOptions o;
             o.max_iterations = max_iterations;
             o.tolerance = tolerance;
+            o.prior_mean = prior_mean;
             py::gil_scoped_release release;
             return e.estimate(points, observed, camera, o);
           },
           py::arg("points"), py::arg("observed"), py::arg("camera"),
           py::arg("max_iterations") = 200, py::arg("tolerance") = 1e-6,
-          "Estimate #L by 3 landmarks from #L by 2 pixel points (observed flags mark placed ones).")
+          py::arg("prior_mean") = Eigen::VectorXd(),
+          "Estimate #L by 3 landmarks from #L by 2 pixel points (observed flags mark placed ones); "
+          "prior_mean (3·#L) replaces the PCA mean, e.g. by a gender × ethnicity group mean.")
       .def_static("project", &LandmarkEstimator::project, py::arg("points"), py::arg("camera"),
                   py::arg("centre"), py::arg("parallel_scale") = 0.0,
                   "Project #L by 3 model-frame points: #L by 2 pixels.")

@@ -90,6 +90,7 @@ class Reconstructor:
         self.estimator = self.fs.LandmarkEstimator(m.landmark_pca)
         self.solver = self.fs.SurfaceSolver(self.mean, self.triangles, self.landmark_vertices)
         self._examples: dict[str, object] = {}
+        self._landmark_means: dict[str, np.ndarray] = {}
         self._groups = {d_.group: d_ for d_ in m.deformation}
         self.load_ms = (time.perf_counter() - t0) * 1000.0
 
@@ -100,9 +101,24 @@ class Reconstructor:
         return self.fs.Camera(p, float(lf.focal_length_px), tuple(map(float, lf.principal_point)),
                               int(lf.width), int(lf.height))
 
-    def landmarks3d(self, lf: _lf.LandmarkFile, projection: str | None = None):
+    def landmark_prior_mean(self, settings: Settings | None) -> np.ndarray:
+        """Mean 3D landmarks of the chosen gender x ethnicity group (the overall mean for small
+        groups). Under perspective projection size and distance are ambiguous, so the size
+        comes from the prior; face size differs by up to 15% between groups (README)."""
+        if settings is None:
+            return np.asarray(self.model.landmark_pca.mean)
+        group, _ = self.group_for(settings)
+        if group not in self._landmark_means:
+            lm = np.asarray(self.model.subject_landmarks)
+            members = list(self._groups[group].subjects) if group != "all" else list(range(len(lm)))
+            self._landmark_means[group] = lm[members].mean(axis=0)
+        return self._landmark_means[group]
+
+    def landmarks3d(self, lf: _lf.LandmarkFile, projection: str | None = None,
+                    settings: Settings | None = None):
         pts = np.where(lf.observed[:, None], lf.points, 0.0)
-        return self.estimator.estimate(pts, [bool(o) for o in lf.observed], self.camera(lf, projection))
+        return self.estimator.estimate(pts, [bool(o) for o in lf.observed], self.camera(lf, projection),
+                                       prior_mean=self.landmark_prior_mean(settings))
 
     # ---- surfaces (section 6.1 and the baselines)
     def group_for(self, settings: Settings) -> tuple[str, bool]:
@@ -147,7 +163,7 @@ class Reconstructor:
         settings.validate()
         timings = {}
         t0 = time.perf_counter()
-        est = self.landmarks3d(lf, settings.projection)
+        est = self.landmarks3d(lf, settings.projection, settings)
         t1 = time.perf_counter()
         timings["landmarks3d"] = round((t1 - t0) * 1000.0, 3)
         lm3 = np.asarray(est.landmarks)
@@ -162,6 +178,7 @@ class Reconstructor:
                 "placed": lf.placed, "iterations": est.iterations, "converged": est.converged,
                 "reprojection_rms_px": round(est.reprojection_rms_px, 4),
                 "ppca_sigma2_mm2": round(est.sigma2, 5),
+                "prior_group": self.group_for(settings)[0],
                 "camera_from_file": lf.camera_in_file, "projection": projection,
                 "focal_length_px": round(lf.focal_length_px, 3) if projection == "perspective" else None,
                 "principal_point": list(lf.principal_point),

@@ -123,6 +123,11 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
   if (!cam.principal_point.allFinite())
     throw std::invalid_argument("LandmarkEstimator: principal point is not finite");
   if (opt.max_iterations < 1) throw std::invalid_argument("LandmarkEstimator: max_iterations < 1");
+  if (opt.prior_mean.size() != 0 && (opt.prior_mean.size() != mean_.size() || !opt.prior_mean.allFinite()))
+    throw std::invalid_argument("LandmarkEstimator: prior mean must have " +
+                                std::to_string(mean_.size()) + " finite values, got " +
+                                std::to_string(opt.prior_mean.size()));
+  const Eigen::VectorXd& mean = opt.prior_mean.size() ? opt.prior_mean : mean_;
 
   Observed o;
   for (int i = 0; i < nl; ++i)
@@ -161,12 +166,12 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
   Eigen::VectorXd mo(dobs);
   for (int r = 0; r < dobs; ++r) {
     wo.row(r) = w_.row(dims[r]);
-    mo(r) = mean_(dims[r]);
+    mo(r) = mean(dims[r]);
   }
   const Eigen::MatrixXd wtw = wo.transpose() * wo;
 
   LandmarkEstimate est;
-  Eigen::VectorXd flat = mean_;
+  Eigen::VectorXd flat = mean;
   auto as_points = [&](const Eigen::VectorXd& v) {
     return Eigen::MatrixXd(Eigen::Map<const MatrixXdR>(v.data(), nl, 3));
   };
@@ -236,7 +241,7 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
     const double energy = 0.5 * (dobs * std::log(2.0 * M_PI) + logdet_c + quad);
     est.energy.push_back(energy);
     sigma2 = std::max(sigma2_ml_, (resid + trace) / dobs);
-    flat = mean_ + w_ * fcoef;
+    flat = mean + w_ * fcoef;
     x = as_points(flat);
     // (3) Camera for the new 3D landmarks.
     if (persp) {

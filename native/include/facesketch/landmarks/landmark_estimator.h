@@ -13,6 +13,9 @@ namespace facesketch {
 struct LandmarkEstimatorOptions {
   int max_iterations = 200;
   double tolerance = 1e-6;  ///< stop when the energy changes by less than tolerance·(1 + |E|)
+  /// Mean of the landmark prior (3·#L), e.g. the chosen gender × ethnicity group's mean
+  /// landmarks; empty: the PCA mean. The PCA's components (the covariance) are kept.
+  Eigen::VectorXd prior_mean;
 };
 
 /// The 3D landmarks estimated from one sketch.
