@@ -30,3 +30,6 @@ cmake --build build -j "$(nproc)"
 
 echo "== building the dataset and the statistical model (build/model)"
 tools/facesketch build-model --out build/model
+
+echo "== the bundled example: sketch -> textured face and two cartoon variants (build/demo)"
+tools/demo.sh

@@ -15,5 +15,6 @@ void bind_prior(py::module_& m);
 void bind_surface(py::module_& m);
 void bind_texture(py::module_& m);
 void bind_landmarks(py::module_& m);
+void bind_poisson(py::module_& m);
 
 }  // namespace facesketch::python

@@ -21,4 +21,5 @@ PYBIND11_MODULE(_facesketch, m) {
   facesketch::python::bind_landmarks(m);
   facesketch::python::bind_surface(m);
   facesketch::python::bind_texture(m);
+  facesketch::python::bind_poisson(m);
 }

@@ -68,6 +68,7 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
                  _median_ms(lambda: fs.SurfaceSolver(rec.mean, rec.triangles, rec.landmark_vertices), 5)))
     rows.append(("eigen-surfaces prepare (one group)",
                  _median_ms(lambda: rec.solver.prepare(fs.eigen_surfaces(rec.model.deformation_group(s.group))), 5)))
+    rows.extend(_texture_rows(rec, lm3, s, repeat))
     if scaling:
         rows.extend(_scaling(rec, repeat))
     if build:
@@ -81,6 +82,32 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     print_fn(f"{'stage':52s} {'median ms':>10s}")
     for name, ms in rows:
         print_fn(f"{name:52s} {ms:10.2f}")
+    return rows
+
+
+def _texture_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
+    """Texture search + Poisson blending at 1024^2, the cartoon surface and texture."""
+    from . import cartoon
+    from .paths import project_data_dir
+
+    rows = []
+    t0 = time.perf_counter()
+    synth = rec.texture_synthesizer(1024)
+    img, _ = synth.synthesize(lm3, settings.gender, settings.ethnicity, settings.skin_tone)
+    rows.append(("texture 1024^2, first call (loads textures, masks)", (time.perf_counter() - t0) * 1000.0))
+    rows.append(("texture 1024^2: search + Poisson blending (warm)",
+                 _median_ms(lambda: synth.synthesize(lm3, settings.gender, settings.ethnicity,
+                                                     settings.skin_tone), max(3, repeat // 3))))
+    faces = sorted((project_data_dir() / "cartoon").glob("*/face.obj"))
+    if faces:
+        cs = cartoon.load_cs_face(faces[0], rec.triangles, rec.fs)
+        for mode in cartoon.MODES:
+            rows.append((f"cartoon surface ({mode})",
+                         _median_ms(lambda mode=mode: cartoon.cartoon_surface(rec, cs, lm3, mode, 0.5, settings),
+                                    repeat)))
+        for color in cartoon.COLORS:
+            rows.append((f"cartoon texture 1024^2 ({color})",
+                         _median_ms(lambda color=color: synth.cartoon_texture(img, cs.texture, 0.5, color), 3)))
     return rows
 
 

@@ -163,13 +163,21 @@ def _write_outputs(out: Path, files: dict[str, bytes | str]) -> None:
 
 
 def cmd_reconstruct(args) -> int:
-    from . import landmark_file, obj, reconstruct
+    from . import cartoon, landmark_file, obj, reconstruct, texture
 
     t0 = time.perf_counter()
     settings = reconstruct.Settings(gender=args.gender, ethnicity=args.ethnicity,
                                     skin_tone=args.skin_tone, method=args.method,
                                     projection=args.projection)
     settings.validate()
+    if not 16 <= args.texture_size <= texture.MAX_SIZE:
+        raise CliError(f"--texture-size must be 16..{texture.MAX_SIZE}, got {args.texture_size}")
+    if args.cartoon_mode not in cartoon.MODES:
+        raise CliError(f"unknown --cartoon-mode {args.cartoon_mode!r} (expected surface-only or blend)")
+    if args.cartoon_color not in cartoon.COLORS:
+        raise CliError(f"unknown --cartoon-color {args.cartoon_color!r} (expected rgb or hsv)")
+    if not 0.0 <= args.cartoon_weight <= 1.0:
+        raise CliError(f"--cartoon-weight must be in [0, 1], got {args.cartoon_weight}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"{out}: --out exists and is not a directory")
@@ -178,28 +186,45 @@ def cmd_reconstruct(args) -> int:
         rec = reconstruct.Reconstructor(args.model)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
+    cs = cartoon.load_cs_face(args.cartoon, rec.triangles, rec.fs) if args.cartoon else None
     t_load = time.perf_counter()
     try:
         result = rec.reconstruct(lf, settings)
     except ValueError as exc:
         raise CliError(f"{args.landmarks}: {exc}") from exc
-    t_tex = time.perf_counter()
-    files: dict[str, bytes | str] = {}
-
-    report = {"format": "facesketch.report", "version": 1, "input": str(Path(args.landmarks).resolve()),
-              "model_file": str(rec.model_file)}
+    report = {"format": "facesketch.report", "version": 1,
+              "input": str(Path(args.landmarks).resolve()), "model_file": str(rec.model_file)}
     report.update(result.report)
-    if not args.no_texture:
-        # Texture synthesis (paper section 7) lands with the texture issue; until then the face
-        # carries the training set's mean texture, and the report says so.
-        files["face_texture.png"] = (rec.model_dir / "mean_texture.png").read_bytes()
-        report["texture"] = {"method": "mean_texture",
-                             "note": "region search and Poisson blending are not implemented yet"}
     timings = {"load": round((t_load - t0) * 1000.0, 3)}
     timings.update(result.timings_ms)
+    vertices = result.vertices
+    if cs is not None:
+        t_c = time.perf_counter()
+        vertices, cinfo = cartoon.cartoon_surface(rec, cs, result.landmarks3d, args.cartoon_mode,
+                                                  args.cartoon_weight, settings)
+        cinfo["color"] = args.cartoon_color
+        report["cartoon"] = cinfo
+        timings["cartoon_surface"] = round((time.perf_counter() - t_c) * 1000.0, 3)
+    files: dict[str, bytes | str] = {}
+    t_tex = time.perf_counter()
+    if not args.no_texture:
+        synth = rec.texture_synthesizer(args.texture_size)
+        img, tinfo = synth.synthesize(result.landmarks3d, settings.gender, settings.ethnicity,
+                                      settings.skin_tone)
+        if cs is not None:
+            img = synth.cartoon_texture(img, cs.texture, args.cartoon_weight, args.cartoon_color)
+            tinfo["cartoon"] = {"base": str(cs.texture_path), "color": args.cartoon_color,
+                                "human_detail": round(1.0 - args.cartoon_weight, 4)}
+        report["texture"] = tinfo
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            p = Path(tmp) / "face_texture.png"
+            rec.fs.write_image(img, str(p))
+            files["face_texture.png"] = p.read_bytes()
     timings["texture"] = round((time.perf_counter() - t_tex) * 1000.0, 3)
     mtl = None if args.no_texture else "face.mtl"
-    files["face.obj"] = obj.obj_text(result.vertices, rec.triangles, rec.uv, mtl_name=mtl)
+    files["face.obj"] = obj.obj_text(vertices, rec.triangles, rec.uv, mtl_name=mtl)
     if mtl:
         files["face.mtl"] = obj.mtl_text("face_texture.png")
     files["landmarks3d.json"] = reconstruct.dumps(reconstruct.landmarks3d_json(
@@ -207,11 +232,10 @@ def cmd_reconstruct(args) -> int:
     timings["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
     report["timings_ms"] = timings
     files["report.json"] = reconstruct.dumps(report)
-    _write_outputs(Path(args.out), files)
+    _write_outputs(out, files)
     return 0
 
 
-# ---- evaluate (accuracy on the held-out faces; see evaluate.py) -------------------------
 def cmd_evaluate(args) -> int:
     from . import evaluate
     from .paths import REPO_DIR
@@ -263,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean")
     r.add_argument("--projection", default=None, help="perspective|parallel (overrides the file)")
     r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
+    r.add_argument("--texture-size", type=int, default=1024, help="texture width = height (1024)")
+    r.add_argument("--cartoon", default=None, metavar="CSFACE",
+                   help="a CS-face OBJ on the template topology (texture beside it)")
+    r.add_argument("--cartoon-mode", default="blend", help="surface-only|blend (blend)")
+    r.add_argument("--cartoon-weight", type=float, default=0.5, help="0 = human .. 1 = cartoon (0.5)")
+    r.add_argument("--cartoon-color", default="hsv", help="rgb|hsv (hsv keeps the CS-face hue)")
     r.set_defaults(func=cmd_reconstruct)
     be = sub.add_parser("bench", help="timing table (medians)")
     be.add_argument("--model", help="model directory or file (default build/model)")

@@ -158,6 +158,16 @@ class Reconstructor:
         info["kernel"] = "biharmonic r, affine term"
         return np.asarray(v), info
 
+    def texture_synthesizer(self, size: int):
+        """The (cached) texture synthesizer for one texture size."""
+        from . import texture as _texture
+
+        if not hasattr(self, "_synth"):
+            self._synth = {}
+        if size not in self._synth:
+            self._synth[size] = _texture.TextureSynthesizer(self, size)
+        return self._synth[size]
+
     # ---- all of it
     def reconstruct(self, lf: _lf.LandmarkFile, settings: Settings) -> Result:
         settings.validate()

@@ -123,7 +123,8 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
   if (!cam.principal_point.allFinite())
     throw std::invalid_argument("LandmarkEstimator: principal point is not finite");
   if (opt.max_iterations < 1) throw std::invalid_argument("LandmarkEstimator: max_iterations < 1");
-  if (opt.prior_mean.size() != 0 && (opt.prior_mean.size() != mean_.size() || !opt.prior_mean.allFinite()))
+  if (opt.prior_mean.size() != 0 &&
+      (opt.prior_mean.size() != mean_.size() || !opt.prior_mean.allFinite()))
     throw std::invalid_argument("LandmarkEstimator: prior mean must have " +
                                 std::to_string(mean_.size()) + " finite values, got " +
                                 std::to_string(opt.prior_mean.size()));

@@ -1,0 +1,297 @@
+"""Face texture synthesis (paper section 7.1) and cartoon textures (section 7.2). bpy-free.
+
+Human texture: for every region (eyes, brows, nose, mouth, outline) the training subjects of the
+chosen gender and ethnicity are ranked by Eq. 6, P(LM, T | I) = P(LM | I) x P(T | I):
+
+* P(LM | I): similarity of the estimated 3D landmarks to subject I's in the region's landmark
+  PCA space (alpha_LM_Regional): a Gaussian kernel of the Euclidean coefficient distance,
+  exp(-d^2 / 2h^2), with h the median candidate distance, normalised over the candidates;
+* P(T | I): psi(I, k), the skin-tone likelihood of subject I's texture for the chosen base k.
+
+The outline region's best texture is the base; every other region's best texture is moved into
+it by Poisson image editing (Perez et al. 2003) inside the region's UV mask (the convex hull of
+its landmarks' UVs, grown about its centroid), restricted to the mask's bounding box, with the
+texels outside the UV layout excluded so nothing bleeds across the chart border.
+
+Cartoon texture: the gradients of the human texture and of (human - mean human texture) are
+transferred onto the CS-face texture as base: guidance = CS + (1 - w)(human - mean) (w: the
+cartoon weight, 1 = pure cartoon), solved with the CS texture fixed on a 3-texel border of the
+layout. In HSV mode only S and V are transferred; H stays the CS-face's everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: How far each region's UV mask extends beyond the convex hull of its landmarks (scale about the
+#: hull's centroid).
+REGION_GROWTH = {"eyes": 1.7, "brows": 1.35, "nose": 1.3, "mouth": 1.35}
+#: Landmarks83 region names that make up each texture region, split into connected parts.
+REGION_PARTS = {"eyes": ("eye_left", "eye_right"), "brows": ("brow_left", "brow_right"),
+                "nose": ("nose",), "mouth": ("mouth",)}
+BLEND_ORDER = ("nose", "mouth", "brows", "eyes")
+DEFAULT_SIZE = 1024
+MAX_SIZE = 4096
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Andrew's monotone chain: the hull's vertices counter-clockwise (#H by 2)."""
+    p = sorted(map(tuple, np.asarray(points, float)))
+    if len(p) < 3:
+        return np.asarray(p)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for q in p:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
+            lower.pop()
+        lower.append(q)
+    for q in reversed(p):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
+            upper.pop()
+        upper.append(q)
+    return np.asarray(lower[:-1] + upper[:-1])
+
+
+def polygon_mask(hull_px: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Texels whose centres lie inside a convex counter-clockwise polygon (pixel coordinates)."""
+    ys, xs = np.mgrid[0:height, 0:width]
+    inside = np.ones((height, width), bool)
+    n = len(hull_px)
+    for i in range(n):
+        a, b = hull_px[i], hull_px[(i + 1) % n]
+        inside &= ((b[0] - a[0]) * (ys - a[1]) - (b[1] - a[1]) * (xs - a[0])) >= 0
+    return inside
+
+
+def _hsv(rgb: np.ndarray) -> np.ndarray:
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    mx, mn = rgb.max(-1), rgb.min(-1)
+    d = mx - mn
+    h = np.zeros_like(mx)
+    nz = d > 1e-12
+    rm = nz & (mx == r)
+    gm = nz & (mx == g) & ~rm
+    bm = nz & ~rm & ~gm
+    h[rm] = ((g - b)[rm] / d[rm]) % 6.0
+    h[gm] = (b - r)[gm] / d[gm] + 2.0
+    h[bm] = (r - g)[bm] / d[bm] + 4.0
+    s = np.where(mx > 1e-12, d / np.maximum(mx, 1e-12), 0.0)
+    return np.stack([h / 6.0, s, mx], -1)
+
+
+def rgb_to_hsv(rgb: np.ndarray) -> np.ndarray:
+    """H, S, V in 0..1 (H as a fraction of the colour circle)."""
+    return _hsv(np.asarray(rgb, np.float64))
+
+
+def hsv_to_rgb(hsv: np.ndarray) -> np.ndarray:
+    h, s, v = hsv[..., 0] * 6.0, np.clip(hsv[..., 1], 0, 1), np.clip(hsv[..., 2], 0, 1)
+    i = np.floor(h).astype(int) % 6
+    f = h - np.floor(h)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    table = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)]
+    out = np.zeros(hsv.shape[:-1] + (3,))
+    for k, (r, g, b) in enumerate(table):
+        m = i == k
+        out[m] = np.stack([r[m], g[m], b[m]], -1)
+    return out
+
+
+@dataclass
+class Layout:
+    """The template's UV layout rasterised at one texture size."""
+
+    size: int
+    triangle: np.ndarray   # size by size, -1 outside
+    inside: np.ndarray     # texel centre inside a triangle
+    valid: np.ndarray      # covered incl. the gutter
+
+    @property
+    def interior(self) -> np.ndarray:
+        """Valid texels at least 3 texels from the layout border (the rest stays the base)."""
+        v = self.valid.copy()
+        for _ in range(3):
+            e = v.copy()
+            e[1:, :] &= v[:-1, :]
+            e[:-1, :] &= v[1:, :]
+            e[:, 1:] &= v[:, :-1]
+            e[:, :-1] &= v[:, 1:]
+            v = e
+        return v
+
+
+class TextureSynthesizer:
+    """Region search (Eq. 6) and Poisson blending for one model; caches textures and masks."""
+
+    def __init__(self, rec, size: int = DEFAULT_SIZE):
+        if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= MAX_SIZE:
+            raise ValueError(f"texture size must be an integer 16..{MAX_SIZE}, got {size!r}")
+        self.rec = rec
+        self.fs = rec.fs
+        self.size = size
+        doc = json.loads((rec.model_dir / "dataset" / "subjects.json").read_text())
+        self.train = [s for s in doc["subjects"] if s["split"] == "train"]
+        if len(self.train) != rec.model.num_subjects:
+            raise ValueError(f"{rec.model_dir}: dataset and model disagree on the training subjects")
+        self._tri32 = np.ascontiguousarray(rec.triangles, np.int32)
+        tri, _bary, inside = self.fs.rasterize_uv(rec.uv, self._tri32, size, size, 4)
+        self.layout = Layout(size, np.asarray(tri), np.asarray(inside, bool), np.asarray(tri) >= 0)
+        self._textures: dict[int, np.ndarray] = {}
+        self._mean: np.ndarray | None = None
+        self._masks: dict[str, np.ndarray] = {}
+        names = list(rec.model.landmark_names)
+        from . import landmarks83
+        from .paths import project_data_dir
+
+        regions = {e["name"]: e["region"] for e in
+                   landmarks83.load_landmarks83_json(project_data_dir() / "landmarks83.json")}
+        self.landmark_region = [regions[n] for n in names]
+
+    # ---- images
+    def _resize(self, img: np.ndarray) -> np.ndarray:
+        """A texture in the template layout at this synthesizer's size (bilinear, native)."""
+        img = np.asarray(img, np.float32)
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, axis=2)
+        if img.shape[0] == self.size and img.shape[1] == self.size:
+            return np.ascontiguousarray(img[..., :3])
+        return np.asarray(self.fs.resample_texture(np.ascontiguousarray(img[..., :3]), self.rec.uv,
+                                                   self.rec.uv, self._tri32, self.size, self.size,
+                                                   4, 0.0))
+
+    def subject_texture(self, i: int) -> np.ndarray:
+        if i not in self._textures:
+            path = self.rec.model_dir / "dataset" / self.train[i]["texture"]
+            self._textures[i] = self._resize(self.fs.read_image(str(path)))
+        return self._textures[i]
+
+    def mean_texture(self) -> np.ndarray:
+        if self._mean is None:
+            self._mean = self._resize(self.fs.read_image(str(self.rec.model_dir / "mean_texture.png")))
+        return self._mean
+
+    def region_mask(self, region: str) -> np.ndarray:
+        if region not in self._masks:
+            uv = self.rec.uv[self.rec.landmark_vertices]
+            mask = np.zeros((self.size, self.size), bool)
+            for part in REGION_PARTS[region]:
+                ids = [i for i, r in enumerate(self.landmark_region) if r == part]
+                px = np.column_stack([uv[ids, 0] * self.size - 0.5, (1.0 - uv[ids, 1]) * self.size - 0.5])
+                hull = convex_hull(px)
+                c = hull.mean(axis=0)
+                hull = c + REGION_GROWTH[region] * (hull - c)
+                mask |= polygon_mask(hull, self.size, self.size)
+            self._masks[region] = mask & self.layout.interior
+        return self._masks[region]
+
+    # ---- search (Eq. 6)
+    def candidates(self, gender: str, ethnicity: str) -> list[int]:
+        c = [i for i, s in enumerate(self.train) if s["gender"] == gender and s["ethnicity"] == ethnicity]
+        if not c:
+            raise ValueError(f"no training subjects are {gender} and {ethnicity}")
+        return c
+
+    def search(self, landmarks3d: np.ndarray, gender: str, ethnicity: str, skin_tone: int) -> dict:
+        """Per region: candidates ranked by P(LM|I) x P(T|I), best first."""
+        m = self.rec.model
+        psi = np.asarray(m.skin_tone_likelihood)
+        if not 0 <= skin_tone < psi.shape[1]:
+            raise ValueError(f"skin tone must be 0..{psi.shape[1] - 1}, got {skin_tone}")
+        cand = self.candidates(gender, ethnicity)
+        subj = np.asarray(m.subject_landmarks)
+        out = {}
+        for reg in m.regions:
+            ids = list(reg.landmarks)
+            cols = np.concatenate([[3 * i, 3 * i + 1, 3 * i + 2] for i in ids])
+            comp = np.asarray(reg.pca.components)
+            mean = np.asarray(reg.pca.mean)
+            q = comp @ (landmarks3d[ids].ravel() - mean)
+            b = (subj[np.ix_(cand, cols)] - mean) @ comp.T
+            d2 = ((b - q) ** 2).sum(axis=1)
+            h2 = max(float(np.median(d2)), 1e-12)
+            p_lm = np.exp(-(d2 - d2.min()) / (2.0 * h2))
+            p_lm /= p_lm.sum()
+            p_t = psi[cand, skin_tone]
+            score = p_lm * p_t
+            order = np.argsort(-score, kind="stable")
+            out[reg.name] = [{"subject": int(cand[k]), "subject_id": self.train[cand[k]]["subject_id"],
+                              "score": float(score[k]), "p_landmarks": float(p_lm[k]),
+                              "p_tone": float(p_t[k]), "distance": float(np.sqrt(d2[k]))}
+                             for k in order]
+        return out
+
+    # ---- synthesis
+    def synthesize(self, landmarks3d: np.ndarray, gender: str, ethnicity: str, skin_tone: int):
+        """The human texture (size by size by 3, 0..1) and the report of the choices."""
+        ranking = self.search(landmarks3d, gender, ethnicity, skin_tone)
+        best = {r: ranking[r][0] for r in ranking}
+        img = self.subject_texture(best["outline"]["subject"]).copy()
+        valid = self.layout.valid
+        for region in BLEND_ORDER:
+            guide = self.subject_texture(best[region]["subject"])
+            img = np.asarray(self.fs.poisson_blend(img, guide, self.region_mask(region), valid))
+        img = np.clip(img, 0.0, 1.0).astype(np.float32)
+        report = {"method": "region search (Eq. 6) + Poisson blending", "size": self.size,
+                  "skin_tone": skin_tone, "base_region": "outline",
+                  "regions": {r: {k: (round(v, 6) if isinstance(v, float) else v)
+                                  for k, v in best[r].items()} for r in best},
+                  "candidates": len(ranking["outline"])}
+        return img, report
+
+    def _transfer(self, base: np.ndarray, detail: np.ndarray) -> np.ndarray:
+        """Poisson transfer of ``detail``'s gradients onto ``base`` over the whole layout interior,
+        the base fixed on the border: the solution is base + detail − h with h harmonic inside and
+        equal to ``detail`` on the border. h is smooth, so it is solved at 1/4 resolution (by
+        the same native Poisson solver with zero guidance) and upsampled bilinearly."""
+        interior = self.layout.interior & self.layout.inside
+        f = 4 if self.size >= 256 and self.size % 4 == 0 else 1
+        n = self.size // f
+        c = detail.shape[2]
+        small = detail.reshape(n, f, n, f, c).mean(axis=(1, 3)).astype(np.float32)
+        small_mask = interior.reshape(n, f, n, f).all(axis=(1, 3))
+        small_valid = self.layout.valid.reshape(n, f, n, f).any(axis=(1, 3))
+        h = np.asarray(self.fs.poisson_blend(np.ascontiguousarray(small), np.zeros_like(small),
+                                             small_mask, small_valid))
+        if f > 1:
+            h = _upsample(h, f)
+        out = base.copy()
+        out[interior] = (base + detail - h)[interior]
+        return out
+
+    def cartoon_texture(self, human: np.ndarray, cs_texture: np.ndarray, weight: float,
+                        color: str) -> np.ndarray:
+        """Section 7.2: human detail (gradients of human and of human − mean) onto the CS-face."""
+        if color not in ("rgb", "hsv"):
+            raise ValueError(f"unknown cartoon colour mode {color!r} (expected rgb or hsv)")
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f"cartoon weight must be in [0, 1], got {weight}")
+        cs = self._resize(cs_texture)
+        mean = self.mean_texture()
+        k = 1.0 - weight
+        if color == "rgb":
+            out = self._transfer(cs, (k * (human - mean)).astype(np.float32))
+            return np.clip(out, 0.0, 1.0).astype(np.float32)
+        c_hsv, h_hsv, m_hsv = rgb_to_hsv(cs), rgb_to_hsv(human), rgb_to_hsv(mean)
+        sv = self._transfer(c_hsv[..., 1:].astype(np.float32),
+                            (k * (h_hsv[..., 1:] - m_hsv[..., 1:])).astype(np.float32))
+        out_hsv = np.concatenate([c_hsv[..., :1], np.clip(sv, 0.0, 1.0)], axis=-1)
+        return hsv_to_rgb(out_hsv).astype(np.float32)
+
+
+def _upsample(img: np.ndarray, f: int) -> np.ndarray:
+    """Bilinear upsampling by an integer factor (texel centres aligned)."""
+    n = img.shape[0]
+    pos = (np.arange(n * f) + 0.5) / f - 0.5
+    i0 = np.clip(np.floor(pos).astype(int), 0, n - 1)
+    i1 = np.clip(i0 + 1, 0, n - 1)
+    w = np.clip(pos - np.floor(pos), 0, 1)
+    w = np.where(pos < 0, 0.0, w)
+    rows = img[i0] * (1 - w)[:, None, None] + img[i1] * w[:, None, None]
+    return rows[:, i0] * (1 - w)[None, :, None] + rows[:, i1] * w[None, :, None]

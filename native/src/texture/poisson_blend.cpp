@@ -1,0 +1,206 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "facesketch/texture/poisson_blend.h"
+
+#include <Eigen/Core>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "facesketch/error.h"
+
+namespace facesketch {
+
+namespace {
+
+// Weight of the (f_p − g_p)² term that makes components without a Dirichlet neighbour regular.
+constexpr double kIsolatedWeight = 1e-8;
+
+void check_image(const Image& img, const char* name) {
+  if (img.width < 0 || img.height < 0 || (!img.empty() && img.channels <= 0))
+    throw std::invalid_argument(std::string("poisson_blend: ") + name + " has invalid dimensions");
+  if (img.pixels.size() != static_cast<size_t>(img.width) * img.height * std::max(img.channels, 0))
+    throw std::invalid_argument(std::string("poisson_blend: ") + name +
+                                " pixels do not match width·height·channels");
+}
+
+void check_finite(float v) {
+  if (!std::isfinite(v))
+    throw std::invalid_argument("poisson_blend: non-finite value in a texel the solve reads");
+}
+
+}  // namespace
+
+Image poisson_blend(const Image& base, const Image& guidance,
+                    const std::vector<unsigned char>& mask,
+                    const std::vector<unsigned char>& valid) {
+  check_image(base, "base");
+  check_image(guidance, "guidance");
+  if (guidance.width != base.width || guidance.height != base.height ||
+      (!base.empty() && guidance.channels != base.channels))
+    throw std::invalid_argument("poisson_blend: guidance is " + std::to_string(guidance.width) +
+                                "x" + std::to_string(guidance.height) + "x" +
+                                std::to_string(guidance.channels) + ", base is " +
+                                std::to_string(base.width) + "x" + std::to_string(base.height) +
+                                "x" + std::to_string(base.channels));
+  const int w = base.width, h = base.height, nc = base.channels;
+  const size_t texels = static_cast<size_t>(w) * h;
+  if (mask.size() != texels)
+    throw std::invalid_argument("poisson_blend: mask has " + std::to_string(mask.size()) +
+                                " entries, expected width·height = " + std::to_string(texels));
+  if (!valid.empty() && valid.size() != texels)
+    throw std::invalid_argument("poisson_blend: valid has " + std::to_string(valid.size()) +
+                                " entries, expected 0 or width·height = " + std::to_string(texels));
+  if (base.empty()) return base;
+
+  const auto is_valid = [&](int x, int y) {
+    return x >= 0 && y >= 0 && x < w && y < h &&
+           (valid.empty() || valid[static_cast<size_t>(y) * w + x] != 0);
+  };
+  const auto in_omega = [&](int x, int y) {
+    return is_valid(x, y) && mask[static_cast<size_t>(y) * w + x] != 0;
+  };
+
+  // Bounding box of Ω.
+  int x0 = w, y0 = h, x1 = -1, y1 = -1;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (in_omega(x, y)) {
+        x0 = std::min(x0, x), x1 = std::max(x1, x);
+        y0 = std::min(y0, y), y1 = std::max(y1, y);
+      }
+  if (x1 < 0) return base;
+  const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
+
+  // Unknown indices in raster order within the bounding box (−1 outside Ω).
+  std::vector<int> index(static_cast<size_t>(bw) * bh, -1);
+  std::vector<int> px, py;
+  for (int y = y0; y <= y1; ++y)
+    for (int x = x0; x <= x1; ++x)
+      if (in_omega(x, y)) {
+        index[static_cast<size_t>(y - y0) * bw + (x - x0)] = static_cast<int>(px.size());
+        px.push_back(x);
+        py.push_back(y);
+      }
+  const int n = static_cast<int>(px.size());
+  const auto unknown = [&](int x, int y) {  // index of (x, y) if in Ω, else −1
+    if (x < x0 || x > x1 || y < y0 || y > y1) return -1;
+    return index[static_cast<size_t>(y - y0) * bw + (x - x0)];
+  };
+  static constexpr int kDx[4] = {1, -1, 0, 0}, kDy[4] = {0, 0, 1, -1};
+
+  // Connected components of Ω (4-neighbours) and whether each touches a Dirichlet texel.
+  std::vector<int> component(n, -1);
+  std::vector<char> has_dirichlet;
+  std::vector<int> stack;
+  for (int s = 0; s < n; ++s) {
+    if (component[s] >= 0) continue;
+    const int c = static_cast<int>(has_dirichlet.size());
+    has_dirichlet.push_back(0);
+    component[s] = c;
+    stack.assign(1, s);
+    while (!stack.empty()) {
+      const int p = stack.back();
+      stack.pop_back();
+      for (int k = 0; k < 4; ++k) {
+        const int qx = px[p] + kDx[k], qy = py[p] + kDy[k];
+        if (!is_valid(qx, qy)) continue;
+        const int q = unknown(qx, qy);
+        if (q < 0) {
+          has_dirichlet[c] = 1;
+        } else if (component[q] < 0) {
+          component[q] = c;
+          stack.push_back(q);
+        }
+      }
+    }
+  }
+
+  // Normal equations: Σ_{q ∈ N(p)} (f_p − f_q) = Σ_{q ∈ N(p)} (g_p − g_q), f_q = base_q off Ω.
+  std::vector<Eigen::Triplet<double>> entries;
+  entries.reserve(static_cast<size_t>(n) * 3);
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, nc);
+  for (int p = 0; p < n; ++p) {
+    const int x = px[p], y = py[p];
+    const bool isolated = !has_dirichlet[component[p]];
+    double diagonal = isolated ? kIsolatedWeight : 0.0;
+    for (int c = 0; c < nc; ++c) {
+      const float g = guidance.at(x, y, c);
+      check_finite(g);
+      if (isolated) rhs(p, c) += kIsolatedWeight * g;
+    }
+    for (int k = 0; k < 4; ++k) {
+      const int qx = x + kDx[k], qy = y + kDy[k];
+      if (!is_valid(qx, qy)) continue;
+      diagonal += 1.0;
+      const int q = unknown(qx, qy);
+      if (q > p) entries.emplace_back(q, p, -1.0);  // lower triangle only
+      for (int c = 0; c < nc; ++c) {
+        const float gq = guidance.at(qx, qy, c);
+        check_finite(gq);
+        double b = static_cast<double>(guidance.at(x, y, c)) - gq;
+        if (q < 0) {
+          const float fq = base.at(qx, qy, c);
+          check_finite(fq);
+          b += fq;
+        }
+        rhs(p, c) += b;
+      }
+    }
+    entries.emplace_back(p, p, diagonal);
+  }
+  Eigen::SparseMatrix<double> system(n, n);
+  system.setFromTriplets(entries.begin(), entries.end());
+
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
+  ldlt.compute(system);
+  if (ldlt.info() != Eigen::Success)
+    throw Error("poisson_blend: factorisation of the " + std::to_string(n) +
+                "-texel Poisson system failed");
+  const Eigen::MatrixXd solution = ldlt.solve(rhs);
+  if (ldlt.info() != Eigen::Success || !solution.allFinite())
+    throw Error("poisson_blend: the Poisson solve failed");
+
+  Image out = base;
+  for (int p = 0; p < n; ++p)
+    for (int c = 0; c < nc; ++c) out.at(px[p], py[p], c) = static_cast<float>(solution(p, c));
+  return out;
+}
+
+std::vector<unsigned char> dilate_mask(const std::vector<unsigned char>& mask, int width,
+                                       int height, int radius) {
+  if (width < 0 || height < 0) throw std::invalid_argument("dilate_mask: negative dimensions");
+  if (radius < 0) throw std::invalid_argument("dilate_mask: radius must be >= 0");
+  if (mask.size() != static_cast<size_t>(width) * height)
+    throw std::invalid_argument(
+        "dilate_mask: mask has " + std::to_string(mask.size()) +
+        " entries, expected width·height = " + std::to_string(static_cast<size_t>(width) * height));
+  // Separable: a running count of set texels in a window of 2·radius + 1, along x then y.
+  std::vector<unsigned char> rows(mask.size()), out(mask.size());
+  for (int y = 0; y < height; ++y) {
+    const unsigned char* in = mask.data() + static_cast<size_t>(y) * width;
+    unsigned char* o = rows.data() + static_cast<size_t>(y) * width;
+    int count = 0;
+    for (int x = 0; x < std::min(radius, width); ++x) count += in[x] != 0;
+    for (int x = 0; x < width; ++x) {
+      if (x + radius < width) count += in[x + radius] != 0;
+      if (x - radius - 1 >= 0) count -= in[x - radius - 1] != 0;
+      o[x] = count > 0;
+    }
+  }
+  for (int x = 0; x < width; ++x) {
+    const auto in = [&](int y) { return rows[static_cast<size_t>(y) * width + x] != 0; };
+    int count = 0;
+    for (int y = 0; y < std::min(radius, height); ++y) count += in(y);
+    for (int y = 0; y < height; ++y) {
+      if (y + radius < height) count += in(y + radius);
+      if (y - radius - 1 >= 0) count -= in(y - radius - 1);
+      out[static_cast<size_t>(y) * width + x] = count > 0;
+    }
+  }
+  return out;
+}
+
+}  // namespace facesketch

@@ -1,0 +1,227 @@
+"""Render a textured face OBJ as a portrait (runs inside Blender, Cycles CPU).
+
+    blender --background --factory-startup --python-exit-code 1 \
+        --python tools/blender/render_face.py -- \
+        --obj FACE.obj --out IMAGE.png [--size 512] [--samples 16] [--view front|three_quarter]
+
+The OBJ is in the model frame (mm, +Y up, face toward +Z) and is imported into Blender's Z-up,
+face-toward -Y frame, (x, y, z) -> (x, -z, y), scaled mm -> m. Its material comes from the .mtl
+(map_Kd); if the importer did not connect the texture, a Principled BSDF with an Image Texture
+of the map_Kd file is built here. Smooth shading, soft three-point area lighting, a neutral grey
+background, and a camera framing the face's bounding box.
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import bpy
+from mathutils import Vector
+
+MM = 0.001
+
+
+def parse_args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    p = argparse.ArgumentParser(prog="render_face.py")
+    p.add_argument("--obj", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--size", type=int, default=512)
+    p.add_argument("--samples", type=int, default=16)
+    p.add_argument("--view", choices=("front", "three_quarter"), default="front")
+    return p.parse_args(argv)
+
+
+def clear_scene():
+    for o in list(bpy.data.objects):
+        bpy.data.objects.remove(o, do_unlink=True)
+    for coll in (bpy.data.meshes, bpy.data.cameras, bpy.data.lights, bpy.data.materials):
+        for block in list(coll):
+            coll.remove(block)
+
+
+def map_kd(obj_path):
+    """The map_Kd file named by the OBJ's mtllib, or None."""
+    folder = os.path.dirname(os.path.abspath(obj_path))
+    mtl = None
+    with open(obj_path, encoding="utf-8") as f:
+        for line in f:
+            if line.startswith("mtllib "):
+                mtl = os.path.join(folder, line.split(None, 1)[1].strip())
+                break
+            if line.startswith("v "):
+                break
+    if not mtl or not os.path.isfile(mtl):
+        return None
+    with open(mtl, encoding="utf-8") as f:
+        for line in f:
+            if line.strip().startswith("map_Kd"):
+                tex = os.path.join(os.path.dirname(mtl), line.split(None, 1)[1].strip())
+                return tex if os.path.isfile(tex) else None
+    return None
+
+
+def has_texture(mat):
+    if not mat or not mat.use_nodes:
+        return False
+    for node in mat.node_tree.nodes:
+        if node.type == "BSDF_PRINCIPLED" and node.inputs["Base Color"].is_linked:
+            src = node.inputs["Base Color"].links[0].from_node
+            if src.type == "TEX_IMAGE" and src.image is not None:
+                return True
+    return False
+
+
+def textured_material(tex_path):
+    mat = bpy.data.materials.new("face_textured")
+    mat.use_nodes = True
+    nt = mat.node_tree
+    bsdf = nt.nodes["Principled BSDF"]
+    img = nt.nodes.new("ShaderNodeTexImage")
+    img.image = bpy.data.images.load(tex_path, check_existing=True)
+    img.interpolation = "Linear"
+    nt.links.new(img.outputs["Color"], bsdf.inputs["Base Color"])
+    return mat
+
+
+def skin_tuning(mat):
+    """Soft skin: low specular, a little roughness and subsurface-free (fast) shading."""
+    for node in mat.node_tree.nodes:
+        if node.type == "BSDF_PRINCIPLED":
+            node.inputs["Roughness"].default_value = 0.55
+            node.inputs["Specular"].default_value = 0.25
+            node.inputs["Metallic"].default_value = 0.0
+
+
+def import_face(path):
+    bpy.ops.wm.obj_import(filepath=path, forward_axis="NEGATIVE_Z", up_axis="Y",
+                          global_scale=MM)
+    objs = [o for o in bpy.context.scene.objects if o.type == "MESH"]
+    if len(objs) != 1:
+        raise RuntimeError(f"{path}: expected one mesh object, got {len(objs)}")
+    obj = objs[0]
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
+    for poly in obj.data.polygons:
+        poly.use_smooth = True
+    mat = obj.data.materials[0] if len(obj.data.materials) else None
+    how = "from the .mtl"
+    if not has_texture(mat):
+        tex = map_kd(path)
+        if tex:
+            mat = textured_material(tex)
+            how = f"built for {os.path.basename(tex)}"
+        else:
+            mat = bpy.data.materials.new("face_plain")
+            mat.use_nodes = True
+            mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = \
+                (0.8, 0.65, 0.55, 1.0)
+            how = "plain (no texture found)"
+        obj.data.materials.clear()
+        obj.data.materials.append(mat)
+    skin_tuning(mat)
+    return obj, how
+
+
+def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
+    data = bpy.data.lights.new(name, "AREA")
+    data.energy = energy
+    data.size = size
+    data.color = color
+    lamp = bpy.data.objects.new(name, data)
+    scene.collection.objects.link(lamp)
+    lamp.location = location
+    lamp.rotation_euler = (target - Vector(location)).to_track_quat("-Z", "Y").to_euler()
+    return lamp
+
+
+def main():
+    a = parse_args()
+    t0 = time.perf_counter()
+    clear_scene()
+    scene = bpy.context.scene
+    obj, how = import_face(os.path.abspath(a.obj))
+
+    corners = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
+    lo = Vector([min(c[i] for c in corners) for i in range(3)])
+    hi = Vector([max(c[i] for c in corners) for i in range(3)])
+    centre = (lo + hi) / 2
+    height = hi.z - lo.z
+    width = hi.x - lo.x
+
+    # camera: 85 mm-ish portrait lens, framing the face with a margin
+    cam_data = bpy.data.cameras.new("portrait")
+    cam_data.lens = 85.0
+    cam_data.sensor_width = 36.0
+    cam_data.sensor_fit = "HORIZONTAL"
+    cam_data.clip_start = 0.01
+    fov = 2 * math.atan(cam_data.sensor_width / 2 / cam_data.lens)
+    extent = max(height, width) * 1.18
+    dist = extent / 2 / math.tan(fov / 2) + (hi.y - lo.y) * 0.5
+    yaw = math.radians(35.0 if a.view == "three_quarter" else 0.0)
+    # subject's left is +X; the camera swings toward it, staying on the eye-height plane
+    look = Vector((centre.x, centre.y, centre.z))
+    direction = Vector((math.sin(yaw), -math.cos(yaw), 0.0))
+    cam = bpy.data.objects.new("portrait", cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = look + direction * dist
+    cam.rotation_euler = (look - cam.location).to_track_quat("-Z", "Y").to_euler()
+    scene.camera = cam
+
+    # soft three-point light around the camera direction
+    def around(deg, elev, r):
+        ang = yaw + math.radians(deg)
+        return look + Vector((math.sin(ang) * math.cos(math.radians(elev)),
+                              -math.cos(ang) * math.cos(math.radians(elev)),
+                              math.sin(math.radians(elev)))) * r
+
+    area_light(scene, "key", 60.0, 0.6, around(-40, 30, 0.9), look, (1.0, 0.97, 0.92))
+    area_light(scene, "fill", 22.0, 0.9, around(50, 5, 0.9), look, (0.92, 0.96, 1.0))
+    area_light(scene, "rim", 35.0, 0.4, look + Vector((0.0, 0.7, 0.45)), look)
+
+    world = bpy.data.worlds.new("grey")
+    world.use_nodes = True
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (0.18, 0.18, 0.18, 1)
+    bg.inputs["Strength"].default_value = 1.0
+    scene.world = world
+
+    r = scene.render
+    r.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = a.samples
+    scene.cycles.use_adaptive_sampling = True
+    scene.cycles.max_bounces = 3
+    scene.cycles.diffuse_bounces = 2
+    scene.cycles.glossy_bounces = 1
+    scene.cycles.transmission_bounces = 0
+    scene.cycles.transparent_max_bounces = 0
+    scene.cycles.caustics_reflective = scene.cycles.caustics_refractive = False
+    try:
+        scene.cycles.use_denoising = True
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    except (AttributeError, TypeError):
+        scene.cycles.use_denoising = False
+    r.resolution_x = r.resolution_y = a.size
+    r.resolution_percentage = 100
+    r.film_transparent = False
+    scene.view_settings.view_transform = "Filmic"
+    scene.view_settings.look = "Medium Contrast"
+    im = r.image_settings
+    im.file_format = "PNG"
+    im.color_mode = "RGB"
+    im.color_depth = "8"
+    out = os.path.abspath(a.out)
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    r.filepath = out
+    t1 = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    t2 = time.perf_counter()
+    print(f"render_face: wrote {out} ({a.size} px, {a.samples} samples, {a.view}, material "
+          f"{how}, render {t2 - t1:.2f} s, total {t2 - t0:.2f} s)")
+
+
+main()

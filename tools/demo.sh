@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# FaceSketch demo: the committed example sketch -> 3D face (+ cartoon variants) -> renders -> montage.
+#
+#   tools/demo.sh            (from anywhere; needs the built model in build/model and Blender)
+#
+# Writes build/demo/human/ (reconstruction), build/demo/human.png (render), and, when the
+# command line has --cartoon, build/demo/cartoon_<name>/ and build/demo/cartoon_<name>.png for
+# every data/cartoon/<name>/face.obj; then the montage build/demo/result.png (sketch | human |
+# cartoons), copied to docs/demo.png.
+# Environment: BLENDER (default /usr/bin/blender), FACESKETCH_DEMO_OUT (default build/demo),
+# FACESKETCH_DEMO_SAMPLES (default 16).
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(dirname "$here")"
+cd "$repo"
+
+blender="${BLENDER:-/usr/bin/blender}"
+out="${FACESKETCH_DEMO_OUT:-build/demo}"
+samples="${FACESKETCH_DEMO_SAMPLES:-16}"
+example="data/example"
+# held-out subject 0 (mh2_000) of build/model/dataset/subjects.json: see data/example/README.md
+gender=female
+ethnicity=european
+
+for tool in montage convert; do
+  command -v "$tool" >/dev/null || { echo "demo.sh: ImageMagick '$tool' not found" >&2; exit 2; }
+done
+[ -x "$blender" ] || { echo "demo.sh: Blender not found at $blender (set BLENDER)" >&2; exit 2; }
+[ -f "$example/sketch_landmarks.json" ] || {
+  echo "demo.sh: $example/sketch_landmarks.json missing (run tools/make_example.py)" >&2; exit 2; }
+
+mkdir -p "$out"
+out="$(realpath "$out")"
+
+render() {  # render OBJ PNG
+  "$blender" --background --factory-startup --python-exit-code 1 \
+    --python tools/blender/render_face.py -- \
+    --obj "$1" --out "$2" --size 512 --samples "$samples" --view three_quarter \
+    > "$out/blender.log" 2>&1 || { cat "$out/blender.log" >&2; echo "demo.sh: render of $1 failed" >&2; exit 1; }
+  grep '^render_face:' "$out/blender.log" || true
+}
+
+echo "demo.sh: reconstructing the human face"
+tools/facesketch reconstruct "$example/sketch_landmarks.json" --out "$out/human" \
+  --gender "$gender" --ethnicity "$ethnicity"
+render "$out/human/face.obj" "$out/human.png"
+panels=("$out/human.png")
+labels=("reconstruction")
+
+if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; then
+  shopt -s nullglob
+  for cs in data/cartoon/*/face.obj; do
+    name="$(basename "$(dirname "$cs")")"
+    echo "demo.sh: cartoon variant '$name'"
+    tools/facesketch reconstruct "$example/sketch_landmarks.json" --out "$out/cartoon_$name" \
+      --gender "$gender" --ethnicity "$ethnicity" \
+      --cartoon "$cs" --cartoon-mode blend --cartoon-weight 0.6 --cartoon-color hsv
+    render "$out/cartoon_$name/face.obj" "$out/cartoon_$name.png"
+    panels+=("$out/cartoon_$name.png")
+    labels+=("cartoon: $name")
+  done
+  shopt -u nullglob
+else
+  echo "demo.sh: this build has no --cartoon yet; skipping the cartoon variants"
+fi
+
+# sketch panel: the 1024 px line drawing at 512 px, as RGB so the montage is uniform
+convert "$example/sketch.png" -colorspace sRGB -type TrueColor -resize 512x512 "$out/sketch_512.png"
+font=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
+fontarg=()
+if [ -f "$font" ]; then fontarg=(-font "$font"); fi
+args=(-pointsize 22 "${fontarg[@]}" -label "sketch" "$out/sketch_512.png")
+for i in "${!panels[@]}"; do
+  args+=(-label "${labels[$i]}" "${panels[$i]}")
+done
+montage "${args[@]}" -tile "$(( ${#panels[@]} + 1 ))x1" -geometry 512x512+6+6 \
+  -background white "$out/result_full.png"
+# docs/demo.png stays small: at most 1400 px wide, 8-bit palette PNG if that is smaller
+convert "$out/result_full.png" -resize '1400x>' -strip "$out/result.png"
+convert "$out/result.png" -colors 256 -strip "PNG8:$out/result_pal.png"
+if [ "$(stat -c %s "$out/result_pal.png")" -lt "$(stat -c %s "$out/result.png")" ] &&
+   [ "$(stat -c %s "$out/result.png")" -gt 500000 ]; then
+  mv "$out/result_pal.png" "$out/result.png"
+else
+  rm -f "$out/result_pal.png"
+fi
+rm -f "$out/result_full.png" "$out/blender.log"
+mkdir -p docs
+cp "$out/result.png" docs/demo.png
+size=$(stat -c %s docs/demo.png)
+if [ "$size" -gt 500000 ]; then
+  echo "demo.sh: warning: docs/demo.png is $size bytes (> 500 KB)" >&2
+fi
+
+echo "demo.sh: outputs"
+echo "  $out/human/ (face.obj, face.mtl, face_texture.png, landmarks3d.json, report.json)"
+for p in "${panels[@]}"; do echo "  $p"; done
+for d in "$out"/cartoon_*/; do if [ -d "$d" ]; then echo "  ${d%/}"; fi; done
+echo "  $out/result.png"
+echo "  $repo/docs/demo.png ($size bytes)"
