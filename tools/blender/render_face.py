@@ -17,10 +17,11 @@ import os
 import sys
 import time
 
-import bpy
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bpy  # noqa: E402
+from fs_scene import MM, clear_scene, import_obj  # noqa: E402
 from mathutils import Vector
 
-MM = 0.001
 
 
 def parse_args():
@@ -32,14 +33,6 @@ def parse_args():
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--view", choices=("front", "three_quarter"), default="front")
     return p.parse_args(argv)
-
-
-def clear_scene():
-    for o in list(bpy.data.objects):
-        bpy.data.objects.remove(o, do_unlink=True)
-    for coll in (bpy.data.meshes, bpy.data.cameras, bpy.data.lights, bpy.data.materials):
-        for block in list(coll):
-            coll.remove(block)
 
 
 def map_kd(obj_path):
@@ -96,17 +89,7 @@ def skin_tuning(mat):
 
 
 def import_face(path):
-    bpy.ops.wm.obj_import(filepath=path, forward_axis="NEGATIVE_Z", up_axis="Y",
-                          global_scale=MM)
-    objs = [o for o in bpy.context.scene.objects if o.type == "MESH"]
-    if len(objs) != 1:
-        raise RuntimeError(f"{path}: expected one mesh object, got {len(objs)}")
-    obj = objs[0]
-    bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
-    bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
-    for poly in obj.data.polygons:
-        poly.use_smooth = True
+    obj = import_obj(path)
     mat = obj.data.materials[0] if len(obj.data.materials) else None
     how = "from the .mtl"
     if not has_texture(mat):

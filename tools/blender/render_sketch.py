@@ -24,11 +24,12 @@ import os
 import sys
 import time
 
-import bpy
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bpy  # noqa: E402
+from fs_scene import MM, clear_scene, import_obj  # noqa: E402
 from bpy_extras.object_utils import world_to_camera_view
 from mathutils import Vector
 
-MM = 0.001  # scene units are metres
 
 
 def parse_args():
@@ -54,14 +55,6 @@ def parse_args():
     return a
 
 
-def clear_scene():
-    for o in list(bpy.data.objects):
-        bpy.data.objects.remove(o, do_unlink=True)
-    for coll in (bpy.data.meshes, bpy.data.cameras, bpy.data.lights, bpy.data.materials):
-        for block in list(coll):
-            coll.remove(block)
-
-
 def read_obj_vertices(path):
     """The OBJ's own vertex list (model frame, mm), to check the importer kept the order."""
     verts = []
@@ -71,23 +64,6 @@ def read_obj_vertices(path):
                 _, x, y, z = line.split()[:4]
                 verts.append((float(x), float(y), float(z)))
     return verts
-
-
-def import_obj(path):
-    # Blender 3.4's C++ importer: forward -Z, up Y maps (x, y, z) -> (x, -z, y).
-    bpy.ops.wm.obj_import(filepath=path, forward_axis="NEGATIVE_Z", up_axis="Y",
-                          global_scale=MM, validate_meshes=False)
-    objs = [o for o in bpy.context.scene.objects if o.type == "MESH"]
-    if len(objs) != 1:
-        raise RuntimeError(f"{path}: expected one mesh object, got {len(objs)}")
-    obj = objs[0]
-    # bake the import transform into the vertices (so local == world)
-    bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
-    bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
-    for poly in obj.data.polygons:
-        poly.use_smooth = True
-    return obj
 
 
 def check_vertex_order(obj, src):
@@ -280,7 +256,7 @@ def main():
     clear_scene()
     scene = bpy.context.scene
     src = read_obj_vertices(a.obj)
-    obj = import_obj(os.path.abspath(a.obj))
+    obj = import_obj(os.path.abspath(a.obj), validate=False)
     err = check_vertex_order(obj, src)
     if a.mark_loops:
         with open(a.mark_loops, encoding="utf-8") as f:
