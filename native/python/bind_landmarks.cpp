@@ -53,7 +53,7 @@ void bind_landmarks(py::module_& m) {
             return e.estimate(points, observed, camera, o);
           },
           py::arg("points"), py::arg("observed"), py::arg("camera"),
-          py::arg("max_iterations") = 200, py::arg("tolerance") = 1e-6,
+          py::arg("max_iterations") = 200, py::arg("tolerance") = 1e-4,
           py::arg("prior_mean") = Eigen::VectorXd(),
           "Estimate #L by 3 landmarks from #L by 2 pixel points (observed flags mark placed ones); "
           "prior_mean (3·#L) replaces the PCA mean, e.g. by a gender × ethnicity group mean.")

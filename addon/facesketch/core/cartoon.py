@@ -78,8 +78,12 @@ def load_cs_face(path, triangles: np.ndarray, fs) -> CsFace:
         img = np.asarray(fs.read_image(str(tex)))
     except RuntimeError as exc:
         raise ValueError(f"{tex}: CS-face texture is not a readable image ({exc})") from None
-    if img.ndim != 3 or img.shape[2] < 3:
-        img = np.repeat(img.reshape(img.shape[0], img.shape[1], 1)[..., :1], 3, axis=2)
+    if img.ndim == 2:
+        img = img[..., None]
+    if img.ndim != 3 or img.shape[2] < 1:
+        raise ValueError(f"{tex}: CS-face texture has an unsupported shape {img.shape}")
+    if img.shape[2] < 3:  # grey or grey + alpha
+        img = np.repeat(img[..., :1], 3, axis=2)
     return CsFace(path, v, tex, img[..., :3].astype(np.float32))
 
 

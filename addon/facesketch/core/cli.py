@@ -257,6 +257,18 @@ def cmd_evaluate(args) -> int:
 # ---- end evaluate ------------------------------------------------------------------------
 
 
+def cmd_package_addon(args) -> int:
+    from . import package
+
+    try:
+        info = package.build_zip(args.out, native_dir=args.native_dir, model=args.model)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
+    print(f"{info['zip']}: {info['files']} files, {info['bytes'] / 1e6:.1f} MB "
+          f"(model: {info['model_dir']})")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with INTERFACE.md's error contract: one line on stderr, exit status 2."""
 
@@ -309,6 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quick", action="store_true", help="5 subjects, 1 px noise only, no figures")
     ev.set_defaults(func=cmd_evaluate)
     # ---- end evaluate
+    pa = sub.add_parser("package-addon", help="build the installable Blender add-on zip")
+    pa.add_argument("--out", required=True, help="the .zip to write")
+    pa.add_argument("--native-dir", help="folder of the compiled _facesketch module (build/python)")
+    pa.add_argument("--model", help="model folder recorded as the add-on's default (build/model)")
+    pa.set_defaults(func=cmd_package_addon)
     return p
 
 
@@ -323,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     except _native.NativeModuleMissing as exc:
         print(f"facesketch: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ArithmeticError) as exc:
         print(f"facesketch: {exc}", file=sys.stderr)
         return 2
     except RuntimeError as exc:  # facesketch Error from the native core

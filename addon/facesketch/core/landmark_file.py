@@ -30,6 +30,9 @@ DEFAULT_FOCAL_FACTOR = 22.0 / 8.0
 PROJECTIONS = ("perspective", "parallel")
 #: Largest image side accepted (matches the native image reader).
 MAX_IMAGE_SIDE = 16384
+#: Plausible focal lengths, in units of the larger image side (fisheye .. extreme telephoto).
+MIN_FOCAL_FACTOR = 0.05
+MAX_FOCAL_FACTOR = 1000.0
 #: Points further than this many image sides from the origin are refused as garbage.
 MAX_COORDINATE_FACTOR = 10.0
 
@@ -81,7 +84,10 @@ class LandmarkFile:
 def _num(v, what: str, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{where}: {what} must be a number, got {json.dumps(v)[:40]}")
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:
+        raise ValueError(f"{where}: {what} is out of range ({str(v)[:20]}...)") from None
     if not math.isfinite(f):
         raise ValueError(f"{where}: {what} is not finite ({v})")
     return f
@@ -103,6 +109,8 @@ def parse(doc, where: str = "<landmarks>") -> LandmarkFile:
     size = []
     for key in ("width", "height"):
         v = image.get(key)
+        if isinstance(v, int) and not isinstance(v, bool) and v > MAX_IMAGE_SIDE:
+            raise ValueError(f"{where}: image {key} exceeds {MAX_IMAGE_SIDE} pixels")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)) \
                 or float(v) != int(v) or int(v) <= 0:
             raise ValueError(f"{where}: image {key} must be a positive integer, got {json.dumps(v)}")
@@ -149,6 +157,11 @@ def parse(doc, where: str = "<landmarks>") -> LandmarkFile:
                 f = _num(cam["focal_length_px"], "camera focal_length_px", where)
                 if f <= 0:
                     raise ValueError(f"{where}: camera focal_length_px must be > 0, got {f}")
+                side = max(width, height)
+                if not MIN_FOCAL_FACTOR * side <= f <= MAX_FOCAL_FACTOR * side:
+                    raise ValueError(f"{where}: camera focal_length_px {f:g} is not plausible for a "
+                                     f"{width}x{height} image (expected {MIN_FOCAL_FACTOR:g}..."
+                                     f"{MAX_FOCAL_FACTOR:g} x {side})")
                 lf.focal_length_px = f
         if "principal_point" in cam:
             pp = cam["principal_point"]

@@ -13,10 +13,11 @@ it by Poisson image editing (Perez et al. 2003) inside the region's UV mask (the
 its landmarks' UVs, grown about its centroid), restricted to the mask's bounding box, with the
 texels outside the UV layout excluded so nothing bleeds across the chart border.
 
-Cartoon texture: the gradients of the human texture and of (human - mean human texture) are
-transferred onto the CS-face texture as base: guidance = CS + (1 - w)(human - mean) (w: the
-cartoon weight, 1 = pure cartoon), solved with the CS texture fixed on a 3-texel border of the
-layout. In HSV mode only S and V are transferred; H stays the CS-face's everywhere.
+Cartoon texture: the CS-face texture is the base and the human's deviation from the average
+human texture is transferred onto it by its gradients, the guidance field being
+grad(CS) + (1 - w) grad(human - mean) (w: the cartoon weight, 1 = pure cartoon; the human
+texture's own gradients enter through human - mean), solved with the CS texture fixed on a
+3-texel border of the layout. In HSV mode only S and V are transferred; H stays the CS-face's.
 """
 
 from __future__ import annotations

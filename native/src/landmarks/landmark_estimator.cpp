@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "facesketch/landmarks/landmark_estimator.h"
 
+#include "facesketch/error.h"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Dense>
 #include <algorithm>
@@ -88,6 +90,11 @@ LandmarkEstimator::LandmarkEstimator(const Pca& pca) {
 
 MatrixXdR LandmarkEstimator::project(const Eigen::Ref<const MatrixXdR>& x, const Camera& cam,
                                      const Eigen::Vector3d& c, double s) {
+  if (x.cols() != 3)
+    throw std::invalid_argument("LandmarkEstimator::project: points must be #L by 3, got #L by " +
+                                std::to_string(x.cols()));
+  if (!c.allFinite() || !std::isfinite(s))
+    throw std::invalid_argument("LandmarkEstimator::project: camera is not finite");
   MatrixXdR uv(x.rows(), 2);
   for (Eigen::Index i = 0; i < x.rows(); ++i) {
     if (cam.projection == Projection::Perspective) {
@@ -224,24 +231,22 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
     const Eigen::MatrixXd m = wtw + sigma2 * Eigen::MatrixXd::Identity(q, q);
     const Eigen::LLT<Eigen::MatrixXd> llt(m);
     const Eigen::VectorXd r = xo - mo;
-    {
-      // Over-relaxed E-step (ω = 1.5 after the first iteration): the alternation converges
-      // linearly along the size/distance direction, and over-relaxation shortens that tail.
-      const Eigen::VectorXd fem = llt.solve(wo.transpose() * r);
-      const double omega = it > 1 ? kOverRelaxation : 1.0;
-      fcoef += omega * (fem - fcoef);
-    }
+    // Exact E-step f* = M⁻¹W_oᵀr (the energy and the σ² M-step use it); the iterate is
+    // over-relaxed, f ← f + ω(f* − f) with ω = 1.5 after the first iteration, which shortens the
+    // slow linear tail of the alternation along the size/distance direction.
+    const Eigen::VectorXd fem = llt.solve(wo.transpose() * r);
     const Eigen::MatrixXd minv = llt.solve(Eigen::MatrixXd::Identity(q, q));
-    const double resid = (r - wo * fcoef).squaredNorm();
+    const double resid = (r - wo * fem).squaredNorm();
     const double trace = sigma2 * (wtw * minv).trace();
     // Negative log-likelihood of the observed coordinates under the PPCA (Woodbury forms).
     const Eigen::MatrixXd lm = llt.matrixL();
     const double logdet_m = 2.0 * lm.diagonal().array().log().sum();
     const double logdet_c = (dobs - q) * std::log(sigma2) + logdet_m;
-    const double quad = (r.squaredNorm() - r.dot(wo * fcoef)) / sigma2;
+    const double quad = (r.squaredNorm() - r.dot(wo * fem)) / sigma2;
     const double energy = 0.5 * (dobs * std::log(2.0 * M_PI) + logdet_c + quad);
     est.energy.push_back(energy);
     sigma2 = std::max(sigma2_ml_, (resid + trace) / dobs);
+    fcoef += (it > 1 ? kOverRelaxation : 1.0) * (fem - fcoef);
     flat = mean + w_ * fcoef;
     x = as_points(flat);
     // (3) Camera for the new 3D landmarks.
@@ -272,6 +277,9 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
   }
   flat = Eigen::Map<const Eigen::VectorXd>(MatrixXdR(x).data(), 3 * nl);
   est.landmarks = Eigen::Map<const MatrixXdR>(flat.data(), nl, 3);
+  if (!est.landmarks.allFinite() || !c.allFinite() || !std::isfinite(sigma2))
+    throw Error("LandmarkEstimator: the estimation diverged (check the camera: focal length " +
+                std::to_string(cam.focal_length_px) + " px)");
   est.coefficients = fcoef;
   est.camera_centre = c;
   est.parallel_scale = persp ? 0.0 : s;

@@ -10,6 +10,9 @@
 namespace facesketch {
 
 MatrixXdR SimilarityTransform::apply(const Eigen::Ref<const MatrixXdR>& p) const {
+  if (p.cols() != 3)
+    throw std::invalid_argument("SimilarityTransform::apply: points must be #N by 3, got #N by " +
+                                std::to_string(p.cols()));
   MatrixXdR out = (scale * (p * rotation.transpose())).rowwise() + translation.transpose();
   return out;
 }

@@ -37,7 +37,10 @@ UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
     throw std::invalid_argument("rasterize_uv: uv must be #V by 2 and triangles #F by 3");
   if (tris.size() && (tris.minCoeff() < 0 || tris.maxCoeff() >= uv.rows()))
     throw std::invalid_argument("rasterize_uv: triangle index out of range");
-  if (gutter < 0) throw std::invalid_argument("rasterize_uv: gutter must be >= 0");
+  if (gutter < 0 || gutter > std::max(width, height))
+    throw std::invalid_argument("rasterize_uv: gutter must be 0.." + std::to_string(std::max(width, height)) +
+                                ", got " + std::to_string(gutter));
+  if (!uv.allFinite()) throw std::invalid_argument("rasterize_uv: uv coordinates are not finite");
   UvRaster r;
   r.width = width;
   r.height = height;
@@ -100,7 +103,9 @@ UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
         next[i] = best;
         for (int k = 0; k < 3; ++k) r.barycentric[3 * i + k] = static_cast<float>(w[k] / s);
       }
+    const bool grew = next != r.triangle;
     r.triangle.swap(next);
+    if (!grew) break;
   }
   return r;
 }

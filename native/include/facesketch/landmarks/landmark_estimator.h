@@ -12,7 +12,7 @@ namespace facesketch {
 
 struct LandmarkEstimatorOptions {
   int max_iterations = 200;
-  double tolerance = 1e-6;  ///< stop when the energy changes by less than tolerance·(1 + |E|)
+  double tolerance = 1e-4;  ///< stop when the energy changes by less than tolerance·(1 + |E|)
   /// Mean of the landmark prior (3·#L), e.g. the chosen gender × ethnicity group's mean
   /// landmarks; empty: the PCA mean. The PCA's components (the covariance) are kept.
   Eigen::VectorXd prior_mean;
@@ -49,7 +49,7 @@ struct LandmarkEstimate {
 /// iteration cap. The placed landmarks finally keep the x, y of their viewing rays at the PPCA
 /// depth (reprojection error 0 for them); unplaced ones are the PPCA's prediction.
 ///
-/// Construct once per model (precomputes W); estimate() is cheap (< 1 ms for 83 landmarks).
+/// Construct once per model (precomputes W); estimate() takes about 2–3 ms for 83 landmarks.
 class LandmarkEstimator {
  public:
   /// landmark_pca: PCA of #L·3 coordinates (x0 y0 z0 x1 ...). Throws std::invalid_argument if its

@@ -1,0 +1,789 @@
+"""Operators ``bpy.ops.facesketch.*`` and the thin bpy helpers they share with the handlers.
+
+The logic lives in ``core`` (blender_logic, session, reconstruct, cartoon, texture); this module
+only moves data between Blender and numpy (foreach_get / foreach_set) and reports errors.
+"""
+
+import json
+import math
+import os
+import tempfile
+import traceback
+from pathlib import Path
+
+import bpy
+import numpy as np
+from bpy.props import IntProperty, StringProperty
+from mathutils import Matrix, Quaternion
+
+from . import preferences
+from .core import blender_logic as bl
+from .core import session as _session
+from .core.paths import PACKAGE_DIR, REPO_DIR
+
+
+class FaceSketchError(Exception):
+    """A user-facing error: reported with self.report({'ERROR'}) and the operator cancels."""
+
+
+# ---------------------------------------------------------------- settings and model
+def model_dir(context=None) -> Path:
+    p = preferences.get(context)
+    return bl.resolve_model_dir(p.model_path if p else "", PACKAGE_DIR, REPO_DIR)
+
+
+def texture_size(context=None) -> int:
+    p = preferences.get(context)
+    return int(p.texture_size) if p else 1024
+
+
+class _Progress:
+    """wm.progress_begin/update/end (a no-op without a window manager)."""
+
+    def __init__(self, context):
+        self.wm = getattr(context, "window_manager", None)
+        self.on = False
+
+    def __enter__(self):
+        if self.wm is not None:
+            try:
+                self.wm.progress_begin(0, 100)
+                self.on = True
+            except Exception:  # noqa: BLE001 - progress is cosmetic
+                self.on = False
+        return self
+
+    def __call__(self, fraction, text=""):
+        if self.on:
+            self.wm.progress_update(int(100 * fraction))
+        if text:
+            print(f"FaceSketch: {text}")
+
+    def __exit__(self, *exc):
+        if self.on:
+            self.wm.progress_end()
+        return False
+
+
+def reconstructor(context, progress=None):
+    """The session's cached Reconstructor; FaceSketchError with the build command if missing."""
+    sess = _session.get()
+    try:
+        rec = sess.reconstructor(model_dir(context), progress)
+    except FileNotFoundError as exc:
+        raise FaceSketchError(str(exc)) from None
+    fill_swatches(context.scene, rec)
+    return rec
+
+
+def fill_swatches(scene, rec) -> None:
+    s = scene.facesketch
+    means = np.asarray(rec.model.skin_tones.means, np.float64)
+    if len(s.skin_swatches) == len(means) and all(
+            abs(a - b) < 1e-6 for sw, m in zip(s.skin_swatches, means) for a, b in zip(sw.color, m)):
+        return
+    s.skin_swatches.clear()
+    for m in means:
+        s.skin_swatches.add().color = [float(np.clip(c, 0.0, 1.0)) for c in m]
+
+
+def settings_of(scene):
+    from .core.reconstruct import Settings
+
+    s = scene.facesketch
+    proj = bl.cli_word(s.projection)
+    return Settings(gender=bl.cli_word(s.gender), ethnicity=bl.cli_word(s.ethnicity),
+                    skin_tone=int(s.skin_tone), method=bl.cli_word(s.method),
+                    projection=None if proj == "file" else proj)
+
+
+# ---------------------------------------------------------------- sketch
+def sketch_object(scene, required=True):
+    s = scene.facesketch
+    obj = s.sketch_object
+    if obj is not None and obj.name in scene.objects and obj.type == 'EMPTY' and obj.data is not None:
+        return obj
+    if required:
+        raise FaceSketchError("no sketch in this scene: import one first (FaceSketch > Sketch)")
+    return None
+
+
+def sketch_plane(sketch) -> bl.SketchPlane:
+    img = sketch.data
+    w, h = bl.check_image_size(img.filepath or img.name, img.size)
+    return bl.SketchPlane(w, h, float(sketch.empty_display_size),
+                          tuple(float(o) for o in sketch.empty_image_offset))
+
+
+def front_view(context, sketch) -> int:
+    """Every 3D view of the screen (none in background mode) looks at the sketch from the front,
+    orthographic. Returns how many views were changed."""
+    screen = getattr(context, "screen", None)
+    if screen is None:
+        return 0
+    n = 0
+    for area in screen.areas:
+        if area.type != 'VIEW_3D':
+            continue
+        for space in area.spaces:
+            if space.type == 'VIEW_3D' and space.region_3d is not None:
+                r3d = space.region_3d
+                r3d.view_rotation = Quaternion((math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0))
+                r3d.view_perspective = 'ORTHO'
+                r3d.view_location = sketch.matrix_world.translation
+                r3d.view_distance = 1.2 * sketch.empty_display_size
+                # the landmark empties are parented to the sketch: hide the parent lines
+                space.overlay.show_relationship_lines = False
+                n += 1
+        area.tag_redraw()
+    return n
+
+
+def load_sketch(context, filepath):
+    """Load (or replace) the sketch image empty. Validates everything before changing the scene."""
+    p = bl.check_sketch_path(bpy.path.abspath(filepath))
+    before = set(bpy.data.images)
+    try:
+        img = bpy.data.images.load(str(p), check_existing=True)
+    except RuntimeError as exc:
+        raise FaceSketchError(f"{p}: not an image Blender can read ({exc})") from None
+    try:
+        w, h = bl.check_image_size(p, img.size)
+    except ValueError as exc:
+        if img not in before:
+            bpy.data.images.remove(img)
+        raise FaceSketchError(str(exc)) from None
+    if img.packed_file is None:
+        img.pack()
+    scene = context.scene
+    obj = sketch_object(scene, required=False)
+    if obj is None:
+        obj = bpy.data.objects.new(bl.SKETCH_OBJECT, None)
+        scene.collection.objects.link(obj)
+        obj.rotation_euler = (math.pi / 2.0, 0.0, 0.0)
+        obj.empty_display_size = bl.SKETCH_SIZE_M
+    obj.empty_display_type = 'IMAGE'
+    obj.data = img
+    obj.empty_image_offset = (-0.5, -0.5)
+    obj.empty_image_depth = 'BACK'
+    obj.empty_image_side = 'FRONT'
+    obj.show_empty_image_orthographic = True
+    obj.show_empty_image_perspective = True
+    obj.use_empty_image_alpha = False
+    obj["facesketch_image_size"] = [w, h]
+    s = scene.facesketch
+    s.sketch_object = obj
+    if not s.initialised:
+        prefs = preferences.get(context)
+        if prefs is not None:
+            s.method = prefs.default_method
+        s.initialised = True
+    front_view(context, obj)
+    return obj
+
+
+# ---------------------------------------------------------------- landmarks
+def landmark_collection(scene, create=False):
+    coll = bpy.data.collections.get(bl.LANDMARK_COLLECTION)
+    if coll is None and create:
+        coll = bpy.data.collections.new(bl.LANDMARK_COLLECTION)
+    if coll is not None and create and coll.name not in scene.collection.children:
+        try:
+            scene.collection.children.link(coll)
+        except RuntimeError:
+            pass
+    return coll
+
+
+def landmark_empties(scene, required=True):
+    """The 83 landmark empties in landmarks83 order, or None/FaceSketchError."""
+    coll = landmark_collection(scene)
+    found = {}
+    if coll is not None:
+        for o in coll.objects:
+            i = o.get("fs_index")
+            if o.type == 'EMPTY' and isinstance(i, int) and 0 <= i < 83:
+                found[i] = o
+    if len(found) != 83:
+        if required:
+            raise FaceSketchError(f"the scene has {len(found)} of the 83 landmarks in "
+                                  f"'{bl.LANDMARK_COLLECTION}': place them first (FaceSketch > "
+                                  "Landmarks)")
+        return None
+    return [found[i] for i in range(83)]
+
+
+def empties_local(empties) -> np.ndarray:
+    """Landmark positions in sketch-local coordinates (83 x 3). The empties are parented to the
+    sketch with an identity parent inverse, so that is their ``location``."""
+    a = np.empty(83 * 3, np.float64)
+    for i, o in enumerate(empties):
+        a[3 * i:3 * i + 3] = o.location
+    return a.reshape(83, 3)
+
+
+def set_empties_local(empties, local) -> None:
+    for o, p in zip(empties, np.asarray(local, np.float64)):
+        o.location = tuple(p)
+
+
+def placed_flags(empties) -> np.ndarray:
+    return np.array([bool(o.get("fs_placed", True)) for o in empties])
+
+
+def ensure_empties(scene, sketch):
+    """Create the landmark empties that are missing (parented to the sketch); returns all 83."""
+    sess = _session.get()
+    entries = sess.landmark_entries()
+    coll = landmark_collection(scene, create=True)
+    existing = {o.get("fs_index"): o for o in coll.objects if o.type == 'EMPTY'}
+    size = 0.012 * float(sketch.empty_display_size)
+    out = []
+    for i, e in enumerate(entries):
+        o = existing.get(i)
+        if o is None:
+            o = bpy.data.objects.new(e["name"], None)
+            coll.objects.link(o)
+        o["fs_index"] = i
+        o["fs_region"] = e["region"]
+        o["fs_placed"] = True
+        o.empty_display_type = bl.REGION_DISPLAY[e["region"]]
+        o.empty_display_size = size
+        o.color = (*bl.REGION_COLORS[e["region"]], 1.0)
+        o.show_in_front = True
+        if o.parent != sketch:
+            o.parent = sketch
+        o.matrix_parent_inverse = Matrix.Identity(4)
+        out.append(o)
+    return out
+
+
+def set_landmarks_px(scene, sketch, empties, px, placed=None) -> None:
+    plane = sketch_plane(sketch)
+    set_empties_local(empties, plane.pixels_to_local(px, z=plane.landmark_z))
+    if placed is not None:
+        for o, p in zip(empties, placed):
+            o["fs_placed"] = bool(p)
+    sess = _session.get()
+    sess.tracker.remember(empties_local(empties))
+
+
+def scene_landmark_file(scene, where="<scene landmarks>"):
+    sketch = sketch_object(scene)
+    empties = landmark_empties(scene)
+    plane = sketch_plane(sketch)
+    px = plane.local_to_pixels(empties_local(empties))
+    cam = json.loads(scene.facesketch.camera_json) if scene.facesketch.camera_json else None
+    try:
+        return bl.landmark_file_from_points(px, placed_flags(empties), plane.width, plane.height,
+                                            cam, None, where)
+    except ValueError as exc:
+        raise FaceSketchError(str(exc)) from None
+
+
+# ---------------------------------------------------------------- meshes, images, materials
+def build_mesh(name, vertices_mm, triangles, uv):
+    co, loops, starts, totals, uvs = bl.mesh_arrays(vertices_mm, triangles, uv)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(co) // 3)
+    mesh.vertices.foreach_set("co", co)
+    mesh.loops.add(len(loops))
+    mesh.loops.foreach_set("vertex_index", loops)
+    mesh.polygons.add(len(starts))
+    mesh.polygons.foreach_set("loop_start", starts)
+    mesh.polygons.foreach_set("loop_total", totals)
+    layer = mesh.uv_layers.new(name="UVMap")
+    layer.data.foreach_set("uv", uvs)
+    mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), bool))
+    mesh.update(calc_edges=True)
+    mesh.validate(verbose=False)
+    return mesh
+
+
+def set_mesh_vertices(mesh, vertices_mm) -> None:
+    mesh.vertices.foreach_set("co", bl.model_to_blender(vertices_mm).astype(np.float32).ravel())
+    mesh.update()
+
+
+def mesh_vertices_mm(mesh) -> np.ndarray:
+    a = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", a)
+    return bl.blender_to_model(a.reshape(-1, 3))
+
+
+def mesh_triangles(mesh) -> list:
+    return [tuple(p.vertices) for p in mesh.polygons]
+
+
+def image_from_array(name, img):
+    """A packed image datablock holding ``img`` (H x W x 3, top row first, sRGB 0..1)."""
+    h, w = img.shape[:2]
+    im = bpy.data.images.get(name)
+    if im is not None and (tuple(im.size) != (w, h) or im.source != 'GENERATED'):
+        bpy.data.images.remove(im)
+        im = None
+    if im is None:
+        im = bpy.data.images.new(name, w, h, alpha=False)
+    im.colorspace_settings.name = 'sRGB'
+    im.pixels.foreach_set(bl.image_to_blender_pixels(img))
+    im.update()
+    im.pack()
+    return im
+
+
+def image_to_array(im) -> np.ndarray:
+    w, h = im.size
+    if w == 0 or h == 0:
+        raise FaceSketchError(f"image '{im.name}' has no pixels (missing file?)")
+    flat = np.empty(w * h * im.channels, np.float32)
+    im.pixels.foreach_get(flat)
+    return bl.blender_pixels_to_image(flat, w, h, im.channels)
+
+
+def textured_material(name, image):
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    bsdf = next((n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'), None)
+    if bsdf is None:
+        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        out = next((n for n in nt.nodes if n.type == 'OUTPUT_MATERIAL'), None) or \
+            nt.nodes.new("ShaderNodeOutputMaterial")
+        nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    tex = nt.nodes.get("FaceSketch Texture") or nt.nodes.new("ShaderNodeTexImage")
+    tex.name = "FaceSketch Texture"
+    tex.label = "FaceSketch texture"
+    tex.location = (bsdf.location.x - 320, bsdf.location.y)
+    tex.image = image
+    tex.interpolation = 'Linear'
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    bsdf.inputs["Roughness"].default_value = 0.6
+    if "Specular" in bsdf.inputs:
+        bsdf.inputs["Specular"].default_value = 0.3
+    return mat
+
+
+def material_image(obj):
+    """The image of the first Image Texture node in the object's materials, or None."""
+    for slot in obj.material_slots:
+        mat = slot.material
+        if mat is None or not mat.use_nodes:
+            continue
+        for n in mat.node_tree.nodes:
+            if n.type == 'TEX_IMAGE' and n.image is not None:
+                return n.image
+    return None
+
+
+def face_object(scene, name, mesh_name, vertices_mm, rec, image, material_name):
+    """Create or update the named mesh object (template topology, UVs, smooth, textured)."""
+    obj = bpy.data.objects.get(name)
+    if obj is not None and (obj.type != 'MESH' or len(obj.data.vertices) != len(vertices_mm)):
+        bpy.data.objects.remove(obj)
+        obj = None
+    if obj is None:
+        mesh = build_mesh(mesh_name, vertices_mm, rec.triangles, rec.uv)
+        obj = bpy.data.objects.new(name, mesh)
+    else:
+        set_mesh_vertices(obj.data, vertices_mm)
+    if obj.name not in scene.collection.objects:
+        scene.collection.objects.link(obj)
+    if image is not None:
+        mat = textured_material(material_name, image)
+        if not obj.data.materials:
+            obj.data.materials.append(mat)
+        else:
+            obj.data.materials[0] = mat
+    return obj
+
+
+def place_object(obj, sketch, placement) -> None:
+    obj.matrix_world = sketch.matrix_world @ Matrix(placement.matrix().tolist())
+
+
+def face_placement(scene, rec, vertices_mm, lf=None):
+    sketch = sketch_object(scene)
+    empties = landmark_empties(scene)
+    plane = sketch_plane(sketch)
+    local = empties_local(empties)
+    placed = placed_flags(empties)
+    try:
+        return bl.place_face(vertices_mm, rec.landmark_vertices, local[:, :2], placed, plane)
+    except ValueError as exc:
+        raise FaceSketchError(str(exc)) from None
+
+
+def synthesize_texture(context, rec, lm3, progress=None):
+    s = settings_of(context.scene)
+    if progress:
+        progress(0.6, "synthesising the texture")
+    synth = rec.texture_synthesizer(texture_size(context))
+    img, report = synth.synthesize(lm3, s.gender, s.ethnicity, s.skin_tone)
+    if progress:
+        progress(0.95, "texture done")
+    return img, report, synth
+
+
+def solve_face(context, rec, with_texture=True, progress=None):
+    """Scene landmarks -> FaceSketch Face (created or updated). Returns the object and solve."""
+    scene = context.scene
+    lf = scene_landmark_file(scene)
+    settings = settings_of(scene)
+    try:
+        settings.validate()
+        solve = _session.get().solve(rec, lf, settings)
+    except ValueError as exc:
+        raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
+    placement = face_placement(scene, rec, solve.vertices)
+    image = None
+    if with_texture:
+        img, _report, _synth = synthesize_texture(context, rec, solve.landmarks3d, progress)
+        image = image_from_array(bl.FACE_OBJECT + " Texture", img)
+    obj = face_object(scene, bl.FACE_OBJECT, bl.FACE_OBJECT, solve.vertices, rec, image,
+                      bl.FACE_OBJECT)
+    place_object(obj, sketch_object(scene), placement)
+    obj["facesketch_fit_rms_mm"] = placement.rms_local * 1000.0
+    return obj, solve
+
+
+def cs_face_from_object(rec, obj):
+    """A core CsFace from a Blender mesh object (its mesh data, Blender frame) and its image."""
+    from .core.cartoon import CsFace
+
+    if obj is None:
+        raise FaceSketchError("no CS-face chosen: pick a mesh in Cartoon > CS-face, or import "
+                              "one (Import CS-face / New CS-face)")
+    if obj.type != 'MESH':
+        raise FaceSketchError(f"CS-face '{obj.name}' is not a mesh")
+    me = obj.data
+    try:
+        bl.check_topology(len(me.vertices), mesh_triangles(me), rec.triangles, f"CS-face '{obj.name}'")
+    except ValueError as exc:
+        raise FaceSketchError(str(exc)) from None
+    im = material_image(obj)
+    if im is None:
+        raise FaceSketchError(f"CS-face '{obj.name}' has no image texture in its material")
+    tex = image_to_array(im)
+    v = mesh_vertices_mm(me)
+    if not np.isfinite(v).all():
+        raise FaceSketchError(f"CS-face '{obj.name}': vertex positions are not finite")
+    return CsFace(Path(obj.name), v, Path(im.filepath or im.name), tex)
+
+
+def add_cs_face_object(context, name, vertices_mm, rec, texture_img, where_x=-0.3):
+    scene = context.scene
+    mesh = build_mesh(name, vertices_mm, rec.triangles, rec.uv)
+    obj = bpy.data.objects.new(name, mesh)
+    scene.collection.objects.link(obj)
+    image = image_from_array(name + " Texture", texture_img)
+    obj.data.materials.append(textured_material(name, image))
+    obj.location = (where_x, 0.0, 0.0)
+    scene.facesketch.cartoon_object = obj
+    return obj
+
+
+# ---------------------------------------------------------------- operator base
+class _Base:
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        try:
+            return self.run(context) or {'FINISHED'}
+        except FaceSketchError as exc:
+            self.report({'ERROR'}, str(exc))
+        except (ValueError, FileNotFoundError, OSError, ImportError) as exc:
+            self.report({'ERROR'}, str(exc))
+        except Exception as exc:  # noqa: BLE001 - never let Blender see an exception
+            traceback.print_exc()
+            self.report({'ERROR'}, f"FaceSketch internal error: {type(exc).__name__}: {exc}")
+        return {'CANCELLED'}
+
+
+class _FileOp(_Base):
+    filepath: StringProperty(name="File", subtype='FILE_PATH', default="")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+
+class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
+    """Load a sketch image as a front-facing reference image"""
+    bl_idname = "facesketch.import_sketch"
+    bl_label = "Import Sketch"
+    filter_glob: StringProperty(default="*" + ";*".join(bl.IMAGE_EXTENSIONS), options={'HIDDEN'})
+
+    def run(self, context):
+        try:
+            obj = load_sketch(context, self.filepath)
+        except ValueError as exc:
+            raise FaceSketchError(str(exc)) from None
+        self.report({'INFO'}, f"sketch {obj.data.size[0]}x{obj.data.size[1]} imported")
+
+
+class FACESKETCH_OT_place_landmarks(_Base, bpy.types.Operator):
+    """Create the 83 landmark empties from the mean face, fitted to the sketch"""
+    bl_idname = "facesketch.place_landmarks"
+    bl_label = "Place Landmarks"
+
+    def run(self, context):
+        scene = context.scene
+        sketch = sketch_object(scene)
+        plane = sketch_plane(sketch)
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+        mean = rec.landmark_prior_mean(settings_of(scene)).reshape(83, 3)
+        px = bl.initial_landmarks_px(mean, plane.width, plane.height)
+        empties = ensure_empties(scene, sketch)
+        set_landmarks_px(scene, sketch, empties, px, placed=[True] * 83)
+        scene.facesketch.camera_json = ""
+        scene.facesketch.landmark_source = ""
+        self.report({'INFO'}, "83 landmarks placed from the mean face")
+
+
+class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
+    """Read an INTERFACE.md landmark file (pixels of the sketch image)"""
+    bl_idname = "facesketch.load_landmarks"
+    bl_label = "Load Landmarks"
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def run(self, context):
+        from .core import landmark_file
+
+        scene = context.scene
+        path = bpy.path.abspath(self.filepath)
+        lf = landmark_file.read(path)  # ValueError naming the file
+        sketch = sketch_object(scene, required=False)
+        if sketch is None:
+            img = lf.resolved_image_path()
+            if img is None or not img.is_file():
+                raise FaceSketchError(f"{path}: no sketch in the scene and the file names no "
+                                      "readable image: import the sketch first")
+            bl.check_fit(lf, lf.width, lf.height, path)
+            sketch = load_sketch(context, str(img))
+        plane = sketch_plane(sketch)
+        try:
+            bl.check_fit(lf, plane.width, plane.height, path)
+        except ValueError as exc:
+            raise FaceSketchError(str(exc)) from None
+        px = np.array(lf.points)
+        if not lf.observed.all():
+            # Unplaced landmarks: the mean face fitted to the placed ones.
+            with _Progress(context) as progress:
+                rec = reconstructor(context, progress)
+            mean = rec.landmark_prior_mean(settings_of(scene)).reshape(83, 3)
+            init = bl.initial_landmarks_px(mean, plane.width, plane.height)
+            s, t, _ = bl.fit_scale_translation_2d(init[lf.observed], px[lf.observed])
+            px[~lf.observed] = s * init[~lf.observed] + t
+        empties = ensure_empties(scene, sketch)
+        set_landmarks_px(scene, sketch, empties, px, placed=lf.observed)
+        cam = bl.camera_dict(lf)
+        scene.facesketch.camera_json = json.dumps(cam) if cam else ""
+        scene.facesketch.landmark_source = path
+        self.report({'INFO'}, f"{lf.placed} landmarks loaded from {os.path.basename(path)}")
+
+
+class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
+    """Write the landmarks as an INTERFACE.md landmark file"""
+    bl_idname = "facesketch.save_landmarks"
+    bl_label = "Save Landmarks"
+    bl_options = {'REGISTER'}  # writes a file only; the scene is not changed
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = "sketch_landmarks.json"
+        return super().invoke(context, event)
+
+    def run(self, context):
+        from .core import landmark_file
+
+        if not self.filepath:
+            raise FaceSketchError("no output file given")
+        path = Path(bpy.path.abspath(self.filepath))
+        if path.is_dir():
+            raise FaceSketchError(f"{path}: is a directory")
+        lf = scene_landmark_file(context.scene, str(path))
+        sketch = sketch_object(context.scene)
+        src = sketch.data.filepath
+        if src:
+            src = bpy.path.abspath(src)
+            try:
+                lf.image_path = os.path.relpath(src, path.parent)
+            except ValueError:
+                lf.image_path = src
+        if not path.parent.is_dir():
+            raise FaceSketchError(f"{path.parent}: no such folder")
+        landmark_file.write(lf, path)
+        self.report({'INFO'}, f"{lf.placed} landmarks written to {path}")
+
+
+class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
+    """Automatic landmark detection (not available in this version)"""
+    bl_idname = "facesketch.detect_landmarks"
+    bl_label = "Detect Landmarks"
+
+    def run(self, context):
+        raise FaceSketchError("automatic landmark detection is not available yet: place the "
+                              "landmarks from the mean face and move them, or load a landmark file")
+
+
+class FACESKETCH_OT_mirror_landmarks(_Base, bpy.types.Operator):
+    """Make the other side the mirror image of the selected landmarks (all left ones if none)"""
+    bl_idname = "facesketch.mirror_landmarks"
+    bl_label = "Mirror Landmarks"
+
+    def run(self, context):
+        scene = context.scene
+        empties = landmark_empties(scene)
+        sess = _session.get()
+        perm = sess.mirror_permutation()
+        local = empties_local(empties)
+        sel = [i for i, o in enumerate(empties) if o.select_get()]
+        if not sel:
+            sel = [i for i, o in enumerate(empties) if "left" in o.get("fs_region", "")] + \
+                  [i for i, o in enumerate(empties)
+                   if o.get("fs_region") in ("nose", "mouth", "outline") and
+                   o.location.x <= bl.mirror_axis_x(local, perm)]
+        new = bl.mirror_points(local, sel, perm, bl.mirror_axis_x(local, perm))
+        set_empties_local(empties, new)
+        sess.tracker.remember(new)
+
+
+class FACESKETCH_OT_load_model(_Base, bpy.types.Operator):
+    """Load the FaceSketch model (once per session) and show its skin tones"""
+    bl_idname = "facesketch.load_model"
+    bl_label = "Load Model"
+    bl_options = {'REGISTER'}
+
+    def run(self, context):
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+        self.report({'INFO'}, f"model loaded from {rec.model_file} ({rec.load_ms:.0f} ms)")
+
+
+class FACESKETCH_OT_set_skin_tone(_Base, bpy.types.Operator):
+    """Use this skin-tone base"""
+    bl_idname = "facesketch.set_skin_tone"
+    bl_label = "Skin Tone"
+    index: IntProperty(min=0, max=9)
+
+    def run(self, context):
+        context.scene.facesketch.skin_tone = self.index
+
+
+class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
+    """Reconstruct the textured face from the landmarks (FaceSketch Face)"""
+    bl_idname = "facesketch.reconstruct"
+    bl_label = "Reconstruct"
+
+    def run(self, context):
+        scene = context.scene
+        sketch_object(scene)
+        landmark_empties(scene)
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+            obj, solve = solve_face(context, rec, with_texture=True, progress=progress)
+        sess = _session.get()
+        sess.throttle.textured()
+        t = solve.timings_ms
+        self.report({'INFO'}, f"{obj.name}: {len(obj.data.vertices)} vertices "
+                              f"({t['landmarks3d']:.1f} + {t['surface']:.1f} ms)")
+
+
+class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
+    """Create an editable CS-face from the mean face, to sculpt and paint"""
+    bl_idname = "facesketch.new_cs_face"
+    bl_label = "New CS-Face"
+
+    def run(self, context):
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+        tex_file = rec.model_dir / "mean_texture.png"
+        img = np.asarray(rec.fs.read_image(str(tex_file)), np.float32)
+        obj = add_cs_face_object(context, bl.CS_FACE_OBJECT, rec.mean, rec, img)
+        self.report({'INFO'}, f"{obj.name}: sculpt and paint it, then Make Cartoon")
+
+
+class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
+    """Import a CS-face: an OBJ on the template topology with its texture beside it"""
+    bl_idname = "facesketch.import_cs_face"
+    bl_label = "Import CS-Face"
+    filter_glob: StringProperty(default="*.obj", options={'HIDDEN'})
+
+    def run(self, context):
+        from .core import cartoon
+
+        path = Path(bpy.path.abspath(self.filepath))
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+        cs = cartoon.load_cs_face(path, rec.triangles, rec.fs)  # ValueError naming the problem
+        name = f"CS-Face {path.parent.name}" if path.stem == "face" else f"CS-Face {path.stem}"
+        obj = add_cs_face_object(context, name, cs.vertices, rec, cs.texture)
+        self.report({'INFO'}, f"{obj.name} imported from {path}")
+
+
+class FACESKETCH_OT_import_bundled_cs_face(_Base, bpy.types.Operator):
+    """Import the CS-face chosen in the bundled list"""
+    bl_idname = "facesketch.import_bundled_cs_face"
+    bl_label = "Import Bundled CS-Face"
+
+    def run(self, context):
+        name = context.scene.facesketch.bundled_cs_face
+        faces = dict(_session.Session.bundled_cs_faces())
+        if name not in faces:
+            raise FaceSketchError("no bundled CS-faces found in the add-on's data/cartoon")
+        return bpy.ops.facesketch.import_cs_face(filepath=str(faces[name]))
+
+
+class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
+    """Build the cartoon face (FaceSketch Cartoon) from the landmarks and the CS-face"""
+    bl_idname = "facesketch.make_cartoon"
+    bl_label = "Make Cartoon"
+
+    def run(self, context):
+        scene = context.scene
+        s = scene.facesketch
+        sketch_object(scene)
+        landmark_empties(scene)
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+            cs = cs_face_from_object(rec, s.cartoon_object)
+            lf = scene_landmark_file(scene)
+            settings = settings_of(scene)
+            mode, weight = bl.cli_word(s.cartoon_mode), float(s.cartoon_weight)
+            try:
+                human = _session.get().solve(rec, lf, settings)
+                toon = _session.get().solve(rec, lf, settings, cartoon=(cs, mode, weight))
+            except ValueError as exc:
+                raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
+            img, _rep, synth = synthesize_texture(context, rec, human.landmarks3d, progress)
+            progress(0.97, "cartoon texture")
+            tex = synth.cartoon_texture(img, cs.texture, weight, bl.cli_word(s.cartoon_color))
+            image = image_from_array(bl.CARTOON_OBJECT + " Texture", tex)
+            obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, toon.vertices, rec,
+                              image, bl.CARTOON_OBJECT)
+        hp = face_placement(scene, rec, human.vertices)
+        cp = face_placement(scene, rec, toon.vertices)
+        cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(human.vertices, hp)
+                        + hp.translation[0] - cp.translation[0])
+        place_object(obj, sketch_object(scene), cp)
+        self.report({'INFO'}, f"{obj.name} built ({mode}, weight {weight:.2f})")
+
+
+CLASSES = (FACESKETCH_OT_import_sketch, FACESKETCH_OT_place_landmarks,
+           FACESKETCH_OT_load_landmarks, FACESKETCH_OT_save_landmarks,
+           FACESKETCH_OT_detect_landmarks, FACESKETCH_OT_mirror_landmarks,
+           FACESKETCH_OT_load_model, FACESKETCH_OT_set_skin_tone, FACESKETCH_OT_reconstruct,
+           FACESKETCH_OT_new_cs_face, FACESKETCH_OT_import_cs_face,
+           FACESKETCH_OT_import_bundled_cs_face, FACESKETCH_OT_make_cartoon)
+
+
+def register():
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)

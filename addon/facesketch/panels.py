@@ -1,0 +1,137 @@
+"""The 3D View sidebar tab "FaceSketch": Sketch, Landmarks, Descriptors, Reconstruct, Cartoon,
+Export."""
+
+import bpy
+
+from .core import blender_logic as bl
+from .core import session as _session
+
+
+class _Panel:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "FaceSketch"
+
+
+class FACESKETCH_PT_sketch(_Panel, bpy.types.Panel):
+    bl_label = "1. Sketch"
+    bl_order = 0
+
+    def draw(self, context):
+        s = context.scene.facesketch
+        col = self.layout.column(align=True)
+        col.operator("facesketch.import_sketch", icon='IMAGE_REFERENCE')
+        sk = s.sketch_object
+        if sk is not None and sk.data is not None:
+            col.label(text=f"{sk.data.name}: {sk.data.size[0]} x {sk.data.size[1]} px", icon='IMAGE_DATA')
+        else:
+            col.label(text="No sketch yet")
+
+
+class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
+    bl_label = "2. Landmarks"
+    bl_order = 1
+
+    def draw(self, context):
+        scene = context.scene
+        s = scene.facesketch
+        layout = self.layout
+        col = layout.column(align=True)
+        col.operator("facesketch.place_landmarks", icon='EMPTY_DATA')
+        row = col.row(align=True)
+        row.operator("facesketch.load_landmarks", icon='FILE_FOLDER', text="Load")
+        row.operator("facesketch.save_landmarks", icon='FILE_TICK', text="Save")
+        col.operator("facesketch.detect_landmarks", icon='VIEWZOOM')
+        row = layout.row(align=True)
+        row.prop(s, "mirror", icon='MOD_MIRROR')
+        row.operator("facesketch.mirror_landmarks", text="Mirror Now")
+        coll = bpy.data.collections.get(bl.LANDMARK_COLLECTION)
+        n = len(coll.objects) if coll else 0
+        layout.label(text=f"{n} / 83 landmarks", icon='CHECKMARK' if n == 83 else 'INFO')
+        if s.landmark_source:
+            layout.label(text=bpy.path.basename(s.landmark_source), icon='FILE')
+
+
+class FACESKETCH_PT_descriptors(_Panel, bpy.types.Panel):
+    bl_label = "3. Descriptors"
+    bl_order = 2
+
+    def draw(self, context):
+        s = context.scene.facesketch
+        layout = self.layout
+        layout.prop(s, "gender")
+        layout.prop(s, "ethnicity")
+        layout.prop(s, "skin_tone")
+        if len(s.skin_swatches) == 10:
+            grid = layout.grid_flow(row_major=True, columns=5, even_columns=True, align=True)
+            for i, sw in enumerate(s.skin_swatches):
+                cell = grid.column(align=True)
+                cell.prop(sw, "color", text="")
+                op = cell.operator("facesketch.set_skin_tone", text=str(i),
+                                   depress=(i == s.skin_tone))
+                op.index = i
+        else:
+            layout.operator("facesketch.load_model", text="Load Model (skin tones)", icon='IMPORT')
+
+
+class FACESKETCH_PT_reconstruct(_Panel, bpy.types.Panel):
+    bl_label = "4. Reconstruct"
+    bl_order = 3
+
+    def draw(self, context):
+        s = context.scene.facesketch
+        layout = self.layout
+        layout.prop(s, "method")
+        layout.prop(s, "projection")
+        layout.prop(s, "live_update", icon='PLAY')
+        layout.operator("facesketch.reconstruct", icon='USER')
+        t = _session.get().timings
+        if t:
+            layout.label(text=f"last live re-solve: {t[-1]:.1f} ms")
+
+
+class FACESKETCH_PT_cartoon(_Panel, bpy.types.Panel):
+    bl_label = "5. Cartoon"
+    bl_order = 4
+
+    def draw(self, context):
+        s = context.scene.facesketch
+        layout = self.layout
+        row = layout.row(align=True)
+        row.prop(s, "bundled_cs_face", text="")
+        row.operator("facesketch.import_bundled_cs_face", text="Import", icon='IMPORT')
+        row = layout.row(align=True)
+        row.operator("facesketch.import_cs_face", text="Import OBJ", icon='FILE_FOLDER')
+        row.operator("facesketch.new_cs_face", text="New", icon='ADD')
+        layout.prop(s, "cartoon_object")
+        layout.prop(s, "cartoon_mode")
+        layout.prop(s, "cartoon_weight", slider=True)
+        layout.prop(s, "cartoon_color", expand=True)
+        layout.operator("facesketch.make_cartoon", icon='MONKEY')
+
+
+class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
+    bl_label = "6. Export"
+    bl_order = 5
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
+        col.label(text="Select the face, then:")
+        col.operator("export_scene.gltf", text="glTF 2.0 (.glb/.gltf)")
+        col.operator("export_scene.fbx", text="FBX (.fbx)")
+        if hasattr(bpy.ops.wm, "obj_export"):
+            col.operator("wm.obj_export", text="Wavefront (.obj)")
+
+
+CLASSES = (FACESKETCH_PT_sketch, FACESKETCH_PT_landmarks, FACESKETCH_PT_descriptors,
+           FACESKETCH_PT_reconstruct, FACESKETCH_PT_cartoon, FACESKETCH_PT_export)
+
+
+def register():
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)
