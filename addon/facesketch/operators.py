@@ -779,11 +779,4 @@ CLASSES = (FACESKETCH_OT_import_sketch, FACESKETCH_OT_place_landmarks,
            FACESKETCH_OT_import_bundled_cs_face, FACESKETCH_OT_make_cartoon)
 
 
-def register():
-    for c in CLASSES:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(CLASSES):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

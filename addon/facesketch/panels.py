@@ -127,11 +127,4 @@ CLASSES = (FACESKETCH_PT_sketch, FACESKETCH_PT_landmarks, FACESKETCH_PT_descript
            FACESKETCH_PT_reconstruct, FACESKETCH_PT_cartoon, FACESKETCH_PT_export)
 
 
-def register():
-    for c in CLASSES:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(CLASSES):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
