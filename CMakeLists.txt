@@ -32,6 +32,12 @@ foreach(_tgt OpenImageIO::OpenImageIO OpenImageIO::OpenImageIO_Util)
   endif()
 endforeach()
 
+# The open data the dataset is built from (read by the tests that rebuild parts of it).
+set(FACESKETCH_DATA "$ENV{FACESKETCH_DATA}" CACHE PATH "Open data directory (MakeHuman, ICT-FaceKit)")
+if(NOT FACESKETCH_DATA)
+  get_filename_component(FACESKETCH_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+endif()
+
 enable_testing()
 add_subdirectory(native)
 

@@ -24,12 +24,20 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 --no-install-recommends "${missing[@]}"
 fi
 
+data="${FACESKETCH_DATA:-$(cd .. && pwd)/shared/data}"
+if [ ! -f "$data/makehuman/base.obj" ]; then
+  echo "setup.sh: the open data was not found at $data (expected makehuman/base.obj)." >&2
+  echo "setup.sh: get it as README.md 'The open data' explains, then run FACESKETCH_DATA=/path/to/data ./setup.sh" >&2
+  exit 2
+fi
+
 echo "== configuring and building (build/)"
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=/usr/bin/python3.11 >/dev/null
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=/usr/bin/python3.11 \
+  -DFACESKETCH_DATA="$data" >/dev/null
 cmake --build build -j "$(nproc)"
 
 echo "== building the dataset and the statistical model (build/model)"
-tools/facesketch build-model --out build/model
+tools/facesketch build-model --data "$data" --out build/model
 
 echo "== the bundled example: sketch -> textured face and two cartoon variants (build/demo)"
 tools/demo.sh

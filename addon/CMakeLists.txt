@@ -5,9 +5,9 @@ file(GLOB FACESKETCH_PYTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests
 foreach(_test ${FACESKETCH_PYTESTS})
   get_filename_component(_name ${_test} NAME_WE)
   add_test(NAME python.${_name}
-           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${_test}
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -rs -p no:cacheprovider ${_test}
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(python.${_name} PROPERTIES
     LABELS "python"
-    ENVIRONMENT "FACESKETCH_NATIVE_DIR=${PROJECT_BINARY_DIR}/python;FACESKETCH_MODEL=${PROJECT_BINARY_DIR}/model;FACESKETCH_REQUIRE_MODEL=1;PYTHONDONTWRITEBYTECODE=1")
+    ENVIRONMENT "FACESKETCH_DATA=${FACESKETCH_DATA};FACESKETCH_NATIVE_DIR=${PROJECT_BINARY_DIR}/python;FACESKETCH_MODEL=${PROJECT_BINARY_DIR}/model;FACESKETCH_REQUIRE_MODEL=1;PYTHONDONTWRITEBYTECODE=1")
 endforeach()

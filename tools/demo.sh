@@ -6,7 +6,7 @@
 # Writes build/demo/human/ (reconstruction), build/demo/human.png (render), and, when the
 # command line has --cartoon, build/demo/cartoon_<name>/ and build/demo/cartoon_<name>.png for
 # every data/cartoon/<name>/face.obj; then the montage build/demo/result.png (sketch | human |
-# cartoons), copied to docs/demo.png.
+# cartoons); with FACESKETCH_DEMO_UPDATE_DOCS=1 it is also copied to docs/demo.png.
 # Environment: BLENDER (default /usr/bin/blender), FACESKETCH_DEMO_OUT (default build/demo),
 # FACESKETCH_DEMO_SAMPLES (default 16).
 set -euo pipefail
@@ -85,11 +85,12 @@ else
   rm -f "$out/result_pal.png"
 fi
 rm -f "$out/result_full.png" "$out/blender.log"
-mkdir -p docs
-cp "$out/result.png" docs/demo.png
-size=$(stat -c %s docs/demo.png)
-if [ "$size" -gt 500000 ]; then
-  echo "demo.sh: warning: docs/demo.png is $size bytes (> 500 KB)" >&2
+# The README's picture is refreshed only on request (a demo run leaves the checkout clean).
+if [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ]; then
+  mkdir -p docs
+  cp "$out/result.png" docs/demo.png
+  size=$(stat -c %s docs/demo.png)
+  [ "$size" -le 500000 ] || echo "demo.sh: warning: docs/demo.png is $size bytes (> 500 KB)" >&2
 fi
 
 echo "demo.sh: outputs"
@@ -97,4 +98,4 @@ echo "  $out/human/ (face.obj, face.mtl, face_texture.png, landmarks3d.json, rep
 for p in "${panels[@]}"; do echo "  $p"; done
 for d in "$out"/cartoon_*/; do if [ -d "$d" ]; then echo "  ${d%/}"; fi; done
 echo "  $out/result.png"
-echo "  $repo/docs/demo.png ($size bytes)"
+[ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ] && echo "  $repo/docs/demo.png" || true

@@ -176,7 +176,15 @@ TEST(LandmarkEstimator, RejectsBadInput) {
   nocam.width = 0;
   EXPECT_THROW(est.estimate(uv, all, nocam), std::invalid_argument);
   // An unplaced NaN point is fine: it is ignored.
+  const Eigen::VectorXd mean = p.mean;
+  const MatrixXdR x = Eigen::Map<const MatrixXdR>(mean.data(), nl, 3);
+  MatrixXdR face = LandmarkEstimator::project(x, cam, Eigen::Vector3d(0, 0, 500), 0.0);
   std::vector<bool> most = all;
   most[4] = false;
-  EXPECT_NO_THROW(est.estimate(bad, most, cam));
+  face(4, 1) = std::nan("");
+  EXPECT_NO_THROW(est.estimate(face, most, cam));
+  // The same face with y pointing up (a convention mistake) does not fit a frontal face.
+  MatrixXdR flipped = LandmarkEstimator::project(x, cam, Eigen::Vector3d(0, 0, 500), 0.0);
+  flipped.col(1) = 1024.0 - flipped.col(1).array();
+  EXPECT_THROW(est.estimate(flipped, all, cam), std::invalid_argument);
 }

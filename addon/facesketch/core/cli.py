@@ -178,6 +178,9 @@ def cmd_reconstruct(args) -> int:
         raise CliError(f"unknown --cartoon-color {args.cartoon_color!r} (expected rgb or hsv)")
     if not 0.0 <= args.cartoon_weight <= 1.0:
         raise CliError(f"--cartoon-weight must be in [0, 1], got {args.cartoon_weight}")
+    if not args.cartoon and (args.cartoon_mode != "blend" or args.cartoon_color != "hsv"
+                             or args.cartoon_weight != 0.5):
+        raise CliError("--cartoon-mode, --cartoon-weight and --cartoon-color need --cartoon CSFACE")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"{out}: --out exists and is not a directory")
@@ -293,11 +296,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("landmarks", help="landmark file (INTERFACE.md)")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--model", help="model directory or file (default build/model)")
-    r.add_argument("--gender", default="female", help="female|male")
-    r.add_argument("--ethnicity", default="european", help="european|african|asian")
-    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9")
-    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean")
-    r.add_argument("--projection", default=None, help="perspective|parallel (overrides the file)")
+    r.add_argument("--gender", default="female", help="female|male (default female)")
+    r.add_argument("--ethnicity", default="european", help="european|african|asian (default european)")
+    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9 (default 0, the lightest)")
+    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean (default meshik, the paper's)")
+    r.add_argument("--projection", default=None, help="perspective|parallel (default: the file's camera)")
     r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
     r.add_argument("--texture-size", type=int, default=1024, help="texture width = height (1024)")
     r.add_argument("--cartoon", default=None, metavar="CSFACE",
@@ -308,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_reconstruct)
     be = sub.add_parser("bench", help="timing table (medians)")
     be.add_argument("--model", help="model directory or file (default build/model)")
-    be.add_argument("--repeat", type=int, default=15)
+    be.add_argument("--repeat", type=int, default=15, help="runs per timed stage (15)")
     be.add_argument("--no-scaling", action="store_true", help="skip the 8k-vertex template")
     be.add_argument("--build", action="store_true", help="also time build-model from the raw data")
     be.add_argument("--data", help="open data directory for --build")

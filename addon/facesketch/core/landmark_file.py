@@ -33,8 +33,9 @@ MAX_IMAGE_SIDE = 16384
 #: Plausible focal lengths, in units of the larger image side (fisheye .. extreme telephoto).
 MIN_FOCAL_FACTOR = 0.05
 MAX_FOCAL_FACTOR = 1000.0
-#: Points further than this many image sides from the origin are refused as garbage.
-MAX_COORDINATE_FACTOR = 10.0
+#: Points may lie this fraction of the image size beyond its border (a face cut by the frame);
+#: further out they are refused.
+OUTSIDE_MARGIN = 0.25
 
 
 @dataclass
@@ -134,9 +135,11 @@ def parse(doc, where: str = "<landmarks>") -> LandmarkFile:
         if not isinstance(p, (list, tuple)) or len(p) != 2:
             raise ValueError(f"{where}: point {i} must be [x, y] or null, got {json.dumps(p)[:40]}")
         points[i] = [_num(p[0], f"point {i} x", where), _num(p[1], f"point {i} y", where)]
-        if np.abs(points[i]).max() > MAX_COORDINATE_FACTOR * max(width, height):
-            raise ValueError(f"{where}: point {i} ({points[i][0]:g}, {points[i][1]:g}) lies far "
-                             f"outside the {width}x{height} image")
+        mx, my = OUTSIDE_MARGIN * width, OUTSIDE_MARGIN * height
+        if not (-mx <= points[i][0] <= width + mx and -my <= points[i][1] <= height + my):
+            raise ValueError(f"{where}: point {i} ({points[i][0]:g}, {points[i][1]:g}) lies outside "
+                             f"the {width}x{height} image (points are pixels from the top-left "
+                             f"corner, y down)")
         observed[i] = True
     lf = LandmarkFile(width=width, height=height, points=points, observed=observed,
                       image_path=path, source=None)

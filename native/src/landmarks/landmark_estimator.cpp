@@ -280,6 +280,22 @@ LandmarkEstimate LandmarkEstimator::estimate(const Eigen::Ref<const MatrixXdR>& 
   if (!est.landmarks.allFinite() || !c.allFinite() || !std::isfinite(sigma2))
     throw Error("LandmarkEstimator: the estimation diverged (check the camera: focal length " +
                 std::to_string(cam.focal_length_px) + " px)");
+  // Landmarks that cannot be a face seen from the front (e.g. y pointing up instead of down,
+  // mirrored or normalised coordinates) end with the camera behind the face or an absurd size.
+  {
+    const Eigen::VectorXd& m = mean;
+    const MatrixXdR mp = Eigen::Map<const MatrixXdR>(m.data(), nl, 3);
+    const double r_est = std::sqrt((est.landmarks.rowwise() - est.landmarks.colwise().mean()).squaredNorm() / nl);
+    const double r_mean = std::sqrt((mp.rowwise() - mp.colwise().mean()).squaredNorm() / nl);
+    const bool behind = persp && c.z() - est.landmarks.col(2).maxCoeff() < 10.0 * kMinDepthMm;
+    if (behind || !(r_est > 0.5 * r_mean && r_est < 2.0 * r_mean))
+      throw std::invalid_argument(
+          "the landmarks do not fit a face seen from the front (" +
+          std::string(behind ? "the camera would be behind the face"
+                             : "the face would be " + std::to_string(r_est / r_mean) +
+                                   " times the average size") +
+          "); check that the points are in pixels with y pointing down, in landmarks83 order");
+  }
   est.coefficients = fcoef;
   est.camera_centre = c;
   est.parallel_scale = persp ? 0.0 : s;
