@@ -9,7 +9,8 @@ cd "$(dirname "${BASH_SOURCE[0]}")"
 
 PACKAGES=(cmake g++ make pkg-config libeigen3-dev libopenmesh-dev libopenimageio-dev
           openimageio-tools pybind11-dev libgtest-dev python3.11 python3.11-dev python3-numpy
-          python3-scipy python3-pytest python3-matplotlib blender xvfb imagemagick)
+          python3-scipy python3-pytest python3-matplotlib blender xvfb imagemagick
+          fonts-dejavu-core xauth)
 
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -21,7 +22,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -o DPkg::Lock::Timeout=600 -qq
-  $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 --no-install-recommends "${missing[@]}"
+  $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 "${missing[@]}"
 fi
 
 data="${FACESKETCH_DATA:-$(cd .. && pwd)/shared/data}"
