@@ -39,6 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from . import landmark_file as _lf
+from .paths import model_file as _model_file
+from .reconstruct import ETHNICITIES, GENDERS  # noqa: F401  (the enum items of the scene settings)
 
 # ---- names (INTERFACE.md "Blender add-on")
 LANDMARK_COLLECTION = "FaceSketch Landmarks"
@@ -83,8 +85,6 @@ def cli_word(identifier: str) -> str:
     return identifier.lower().replace("_", "-")
 
 
-GENDERS = ("female", "male")
-ETHNICITIES = ("european", "african", "asian")
 METHODS = ("meshik", "rbf", "linear", "mean")
 CARTOON_MODES = ("surface-only", "blend")
 CARTOON_COLORS = ("rgb", "hsv")
@@ -459,12 +459,12 @@ MODEL_BUILD_HINT = "build it with `tools/facesketch build-model` (or ./setup.sh)
 
 
 def check_model_dir(d) -> Path:
-    d = Path(d)
-    f = d / "model.fsm" if d.suffix != ".fsm" else d
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: FaceSketch model not found; {MODEL_BUILD_HINT}, or set the "
-                                "model path in the add-on preferences")
-    return f
+    """The model file of a model folder (or .fsm file); the error says how to get one."""
+    try:
+        return _model_file(Path(d))
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{exc} (or ./setup.sh in the checkout), or set the model path "
+                                "in the add-on preferences") from None
 
 
 # ---- throttling

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
 
 from . import native as _native
-from .paths import data_dir, model_dir
+from .paths import data_dir, model_dir, model_file
 
 
 class CliError(Exception):
@@ -22,15 +21,11 @@ class CliError(Exception):
 
 
 def _model_paths(model: str | None) -> tuple[Path, Path]:
-    d = Path(model_dir(model))
-    if d.is_file() and d.suffix != ".fsm":
-        raise CliError(f"{d}: not a model file (expected a model directory or a .fsm file)")
-    f = d / "model.fsm" if d.is_dir() or not d.suffix else d
-    if f.suffix == ".fsm":
-        d = f.parent
-    if not f.is_file():
-        raise CliError(f"{f}: model file not found; build it with `tools/facesketch build-model`")
-    return d, f
+    try:
+        f = model_file(model)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
+    return f.parent, f
 
 
 def model_summary(model: str | None = None) -> dict:
@@ -135,9 +130,9 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def _write_outputs(out: Path, files: dict[str, bytes | str]) -> None:
+def _write_outputs(out: Path, files: dict) -> None:
     """Write every output into a temporary folder beside ``out``, then move them in: a failure
-    leaves nothing half-written."""
+    leaves nothing half-written. Values are text, bytes, or a function writing to a path."""
     import os
     import shutil
     import tempfile
@@ -153,6 +148,8 @@ def _write_outputs(out: Path, files: dict[str, bytes | str]) -> None:
             target = tmp / name
             if isinstance(data, str):
                 target.write_text(data, encoding="utf-8")
+            elif callable(data):
+                data(target)
             else:
                 target.write_bytes(data)
         out.mkdir(parents=True, exist_ok=True)
@@ -208,7 +205,7 @@ def cmd_reconstruct(args) -> int:
         cinfo["color"] = args.cartoon_color
         report["cartoon"] = cinfo
         timings["cartoon_surface"] = round((time.perf_counter() - t_c) * 1000.0, 3)
-    files: dict[str, bytes | str] = {}
+    files: dict = {}
     t_tex = time.perf_counter()
     if not args.no_texture:
         synth = rec.texture_synthesizer(args.texture_size)
@@ -219,12 +216,7 @@ def cmd_reconstruct(args) -> int:
             tinfo["cartoon"] = {"base": str(cs.texture_path), "color": args.cartoon_color,
                                 "human_detail": round(1.0 - args.cartoon_weight, 4)}
         report["texture"] = tinfo
-        import tempfile
-
-        with tempfile.TemporaryDirectory() as tmp:
-            p = Path(tmp) / "face_texture.png"
-            rec.fs.write_image(img, str(p))
-            files["face_texture.png"] = p.read_bytes()
+        files["face_texture.png"] = lambda path, img=img: rec.fs.write_image(img, str(path))
     timings["texture"] = round((time.perf_counter() - t_tex) * 1000.0, 3)
     mtl = None if args.no_texture else "face.mtl"
     files["face.obj"] = obj.obj_text(vertices, rec.triangles, rec.uv, mtl_name=mtl)

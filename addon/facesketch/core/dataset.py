@@ -40,9 +40,8 @@ from . import native as _native
 from . import obj as _obj
 from . import template as _template
 from .paths import data_dir as _data_dir, project_data_dir
+from .reconstruct import ETHNICITIES, GENDERS
 
-GENDERS = ("female", "male")
-ETHNICITIES = ("european", "african", "asian")
 #: MakeHuman skin folder names per ethnicity label.
 SKIN_RACE = {"european": "caucasian", "african": "african", "asian": "asian"}
 #: Age brackets of the MakeHuman skins and the age (years) each represents.

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import landmark_file as _lf
 from . import native as _native
-from .paths import model_dir as _model_dir
+from .paths import model_file as _model_file
 
 GENDERS = ("female", "male")
 ETHNICITIES = ("european", "african", "asian")
@@ -72,13 +72,7 @@ class Reconstructor:
     def __init__(self, model: str | Path | None = None):
         t0 = time.perf_counter()
         self.fs = _native.load()
-        d = Path(_model_dir(model))
-        if d.is_file() and d.suffix != ".fsm":
-            raise FileNotFoundError(f"{d}: not a model file (expected a model directory or a .fsm file)")
-        f = d / "model.fsm" if d.suffix != ".fsm" else d
-        if not f.is_file():
-            raise FileNotFoundError(f"{f}: model file not found; build it with "
-                                    "`tools/facesketch build-model`")
+        f = _model_file(model)
         self.model_file = f
         self.model_dir = f.parent
         self.model = self.fs.load_statistical_model(str(f))
