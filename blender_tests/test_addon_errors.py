@@ -46,6 +46,7 @@ expect_error("import_sketch(missing)", lambda: ops.import_sketch(filepath=str(tm
 # no sketch yet
 expect_error("place_landmarks(no sketch)", lambda: ops.place_landmarks(), ["sketch"])
 expect_error("reconstruct(no sketch)", lambda: ops.reconstruct(), ["sketch"])
+expect_error("detect_landmarks(no sketch)", lambda: ops.detect_landmarks(), ["sketch"])
 
 c.equal(ops.import_sketch(filepath=str(EXAMPLE / "sketch.png")), {'FINISHED'}, "import_sketch")
 # landmark files
@@ -66,7 +67,8 @@ expect_error("load_landmarks(outside the sketch)", lambda: ops.load_landmarks(fi
              ["outside"])
 expect_error("save_landmarks(no landmarks)", lambda: ops.save_landmarks(filepath=str(tmp / "x.json")),
              ["landmarks"])
-expect_error("detect_landmarks", lambda: ops.detect_landmarks(), ["not available"])
+expect_error("detect_landmarks(from landmarks, none placed)",
+             lambda: ops.detect_landmarks(from_landmarks=True), ["place them first"])
 
 c.equal(ops.place_landmarks(), {'FINISHED'}, "place_landmarks")
 c.equal(ops.load_landmarks(filepath=str(EXAMPLE / "sketch_landmarks.json")), {'FINISHED'}, "load")

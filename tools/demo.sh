@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
-# FaceSketch demo: the committed example sketch -> 3D face (+ cartoon variants) -> renders -> montage.
+# FaceSketch demo: the committed example sketch -> detected landmarks -> 3D face (+ cartoon
+# variants) -> renders -> montage.
 #
 #   tools/demo.sh            (from anywhere; needs the built model in build/model and Blender)
 #
+# The landmarks are found in the sketch by the model's detector (tools/facesketch detect ->
+# build/demo/detected_landmarks.json); a model built without the detector falls back to the
+# committed data/example/sketch_landmarks.json (FACESKETCH_DEMO_LANDMARKS=file forces that).
 # Writes build/demo/human/ (reconstruction), build/demo/human.png (render), and, when the
 # command line has --cartoon, build/demo/cartoon_<name>/ and build/demo/cartoon_<name>.png for
 # every data/cartoon/<name>/face.obj; then the montage build/demo/result.png (sketch | human |
@@ -40,8 +44,20 @@ render() {  # render OBJ PNG
   grep '^render_face:' "$out/blender.log" || true
 }
 
+landmarks="$example/sketch_landmarks.json"
+sketch_label="sketch"
+if [ "${FACESKETCH_DEMO_LANDMARKS:-detect}" = detect ] &&
+   tools/facesketch info --json | grep -q '"detector": {"trained": true'; then
+  echo "demo.sh: detecting the landmarks in $example/sketch.png"
+  tools/facesketch detect "$example/sketch.png" --out "$out/detected_landmarks.json"
+  landmarks="$out/detected_landmarks.json"
+  sketch_label="sketch + detected landmarks"
+else
+  echo "demo.sh: using the committed landmarks $landmarks (no detector in the model)"
+fi
+
 echo "demo.sh: reconstructing the human face"
-tools/facesketch reconstruct "$example/sketch_landmarks.json" --out "$out/human" \
+tools/facesketch reconstruct "$landmarks" --out "$out/human" \
   --gender "$gender" --ethnicity "$ethnicity"
 render "$out/human/face.obj" "$out/human.png"
 panels=("$out/human.png")
@@ -52,7 +68,7 @@ if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; the
   for cs in data/cartoon/*/face.obj; do
     name="$(basename "$(dirname "$cs")")"
     echo "demo.sh: cartoon variant '$name'"
-    tools/facesketch reconstruct "$example/sketch_landmarks.json" --out "$out/cartoon_$name" \
+    tools/facesketch reconstruct "$landmarks" --out "$out/cartoon_$name" \
       --gender "$gender" --ethnicity "$ethnicity" \
       --cartoon "$cs" --cartoon-mode blend --cartoon-weight 0.6 --cartoon-color hsv
     render "$out/cartoon_$name/face.obj" "$out/cartoon_$name.png"
@@ -65,11 +81,22 @@ else
 fi
 
 # sketch panel: the 1024 px line drawing at 512 px, as RGB so the montage is uniform
-convert "$example/sketch.png" -colorspace sRGB -type TrueColor -resize 512x512 "$out/sketch_512.png"
+# (with the landmarks it was reconstructed from drawn as red dots when they were detected)
+dots=()
+if [ "$landmarks" != "$example/sketch_landmarks.json" ]; then
+  draw="$(/usr/bin/python3.11 -c '
+import json, sys
+d = json.load(open(sys.argv[1])); s = 512.0 / d["image"]["width"]
+print(" ".join(f"circle {x * s:.1f},{y * s:.1f} {x * s + 2.2:.1f},{y * s:.1f}" for x, y in d["points"]))
+' "$landmarks")"
+  dots=(-fill '#d73027' -stroke none -draw "$draw")
+fi
+convert "$example/sketch.png" -colorspace sRGB -type TrueColor -resize 512x512 "${dots[@]}" \
+  "$out/sketch_512.png"
 font=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
 fontarg=()
 if [ -f "$font" ]; then fontarg=(-font "$font"); fi
-args=(-pointsize 22 "${fontarg[@]}" -label "sketch" "$out/sketch_512.png")
+args=(-pointsize 22 "${fontarg[@]}" -label "$sketch_label" "$out/sketch_512.png")
 for i in "${!panels[@]}"; do
   args+=(-label "${labels[$i]}" "${panels[$i]}")
 done
@@ -94,6 +121,7 @@ if [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ]; then
 fi
 
 echo "demo.sh: outputs"
+[ "$landmarks" = "$example/sketch_landmarks.json" ] || echo "  $landmarks"
 echo "  $out/human/ (face.obj, face.mtl, face_texture.png, landmarks3d.json, report.json)"
 for p in "${panels[@]}"; do echo "  $p"; done
 for d in "$out"/cartoon_*/; do if [ -d "$d" ]; then echo "  ${d%/}"; fi; done

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from bpy.props import IntProperty, StringProperty
+from bpy.props import BoolProperty, IntProperty, StringProperty
 from mathutils import Matrix, Quaternion
 
 from . import preferences
@@ -619,13 +619,49 @@ class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
 
 
 class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
-    """Automatic landmark detection (not available in this version)"""
+    """Find the 83 landmarks in the sketch automatically (Active Shape Model) and move the
+    empties there for you to adjust"""
     bl_idname = "facesketch.detect_landmarks"
     bl_label = "Detect Landmarks"
 
+    from_landmarks: BoolProperty(
+        name="Start from the landmarks", default=False,
+        description="Start the search from the current landmark empties (e.g. roughly placed "
+                    "ones) instead of from the extent of the ink")
+
     def run(self, context):
-        raise FaceSketchError("automatic landmark detection is not available yet: place the "
-                              "landmarks from the mean face and move them, or load a landmark file")
+        scene = context.scene
+        sketch = sketch_object(scene)
+        src = sketch.data.filepath if sketch.data else ""
+        path = Path(bpy.path.abspath(src)) if src else None
+        if path is None or not path.is_file():
+            raise FaceSketchError("the sketch image has no file on disk to detect in: import "
+                                  "it from a file (FaceSketch > Sketch)")
+        init = placed = None
+        if self.from_landmarks:
+            lf = scene_landmark_file(scene)
+            init, placed = lf.points, lf.observed
+        with _Progress(context) as progress:
+            rec = reconstructor(context, progress)
+            progress(0.6, "detecting the landmarks")
+            try:
+                det = _session.get().detector(rec)
+                doc = det.detect(path, init, placed)
+            except RuntimeError as exc:  # no detector in the model
+                raise FaceSketchError(str(exc)) from None
+        plane = sketch_plane(sketch)
+        pts = bl.detection_to_plane_pixels(doc, plane.width, plane.height)
+        empties = ensure_empties(scene, sketch)
+        set_landmarks_px(scene, sketch, empties, pts, placed=np.ones(len(pts), bool))
+        d = doc["detection"]
+        scene.facesketch.detection_confidence = float(d["confidence"])
+        scene.facesketch.landmark_source = ""
+        if d["low_confidence"]:
+            self.report({'WARNING'}, f"landmarks detected with low confidence "
+                        f"({d['confidence']:.2f}): check and move them before reconstructing")
+        else:
+            self.report({'INFO'}, f"83 landmarks detected (confidence {d['confidence']:.2f}, "
+                        f"{d['timings_ms']['total']:.0f} ms): adjust them if needed")
 
 
 class FACESKETCH_OT_mirror_landmarks(_Base, bpy.types.Operator):

@@ -41,7 +41,10 @@ class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("facesketch.load_landmarks", icon='FILE_FOLDER', text="Load")
         row.operator("facesketch.save_landmarks", icon='FILE_TICK', text="Save")
-        col.operator("facesketch.detect_landmarks", icon='VIEWZOOM')
+        row = col.row(align=True)
+        row.operator("facesketch.detect_landmarks", icon='VIEWZOOM')
+        row.operator("facesketch.detect_landmarks", icon='EMPTY_DATA',
+                     text="Refine").from_landmarks = True
         row = layout.row(align=True)
         row.prop(s, "mirror", icon='MOD_MIRROR')
         row.operator("facesketch.mirror_landmarks", text="Mirror Now")
@@ -50,6 +53,11 @@ class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
         layout.label(text=f"{n} / 83 landmarks", icon='CHECKMARK' if n == 83 else 'INFO')
         if s.landmark_source:
             layout.label(text=bpy.path.basename(s.landmark_source), icon='FILE')
+        if s.detection_confidence >= 0:
+            low = s.detection_confidence < bl.LOW_CONFIDENCE
+            layout.label(text=f"detected, confidence {s.detection_confidence:.2f}"
+                         + (": check the points" if low else ""),
+                         icon='ERROR' if low else 'CHECKMARK')
 
 
 class FACESKETCH_PT_descriptors(_Panel, bpy.types.Panel):

@@ -73,6 +73,9 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
     camera_json: StringProperty(name="Camera", default="",
                                 description="The loaded landmark file's camera (JSON)")
     landmark_source: StringProperty(name="Landmark file", default="", subtype='FILE_PATH')
+    detection_confidence: FloatProperty(
+        name="Detection confidence", default=-1.0, min=-1.0, max=1.0,
+        description="Confidence of the last automatic detection (0..1; -1: none yet)")
     skin_swatches: CollectionProperty(type=FaceSketchSwatch)
     initialised: BoolProperty(default=False)
 

@@ -43,6 +43,19 @@ void bind_io(py::module_& m) {
       "files scaled to 0..1, top row first). Raises Error for a missing, unreadable, empty or "
       "oversized (> 16384 px) image.");
   m.def(
+      "read_image_size",
+      [](const std::string& path) {
+        ImageSize s;
+        {
+          py::gil_scoped_release release;
+          s = read_image_size(path);
+        }
+        return py::make_tuple(s.width, s.height, s.channels);
+      },
+      py::arg("path"),
+      "(width, height, channels) of an image file from its header, nothing decoded. Raises "
+      "Error for a missing or unreadable file.");
+  m.def(
       "write_image",
       [](const py::array_t<float, py::array::c_style | py::array::forcecast>& a,
          const std::string& path) {

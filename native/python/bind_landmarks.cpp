@@ -1,10 +1,177 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include <optional>
+
 #include "bindings.h"
+#include "facesketch/io/read_image.h"
+#include "facesketch/landmarks/active_shape_model.h"
+#include "facesketch/landmarks/landmark_detector.h"
 #include "facesketch/landmarks/landmark_estimator.h"
+#include "facesketch/landmarks/procrustes_2d.h"
 
 namespace facesketch::python {
 
+namespace {
+
+using ImageArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
+
+LandmarkDetectorOptions detector_options(int max_iterations, double converged_fraction,
+                                         double low_confidence_threshold) {
+  LandmarkDetectorOptions o;
+  o.max_iterations_per_level = max_iterations;
+  o.converged_fraction = converged_fraction;
+  o.low_confidence_threshold = low_confidence_threshold;
+  return o;
+}
+
+LandmarkDetection run_detector(const LandmarkDetector& d, const Image& img,
+                               const std::optional<MatrixXdR>& initial,
+                               const std::optional<std::vector<bool>>& observed,
+                               const LandmarkDetectorOptions& o) {
+  if (!initial) return d.detect(img, o);
+  const std::vector<bool> obs =
+      observed ? *observed : std::vector<bool>(static_cast<size_t>(initial->rows()), true);
+  return d.detect(img, *initial, obs, o);
+}
+
+void bind_detector(py::module_& m) {
+  py::class_<ActiveShapeModelOptions>(m, "ActiveShapeModelOptions",
+                                      "Training settings of the sketch Active Shape Model.")
+      .def(py::init<>())
+      .def_readwrite("levels", &ActiveShapeModelOptions::levels)
+      .def_readwrite("profile_half_length", &ActiveShapeModelOptions::profile_half_length)
+      .def_readwrite("search_half_length", &ActiveShapeModelOptions::search_half_length)
+      .def_readwrite("canonical_face_size", &ActiveShapeModelOptions::canonical_face_size)
+      .def_readwrite("blur_sigma", &ActiveShapeModelOptions::blur_sigma)
+      .def_readwrite("min_explained_variance", &ActiveShapeModelOptions::min_explained_variance)
+      .def_readwrite("max_shape_components", &ActiveShapeModelOptions::max_shape_components)
+      .def_readwrite("covariance_regularization",
+                     &ActiveShapeModelOptions::covariance_regularization);
+  py::class_<ActiveShapeModel>(m, "ActiveShapeModel",
+                               "Active Shape Model of the 83 sketch landmarks (shape PCA + "
+                               "normalised gradient profile models per level).")
+      .def(py::init<>())
+      .def_readonly("options", &ActiveShapeModel::options)
+      .def_readonly("shape", &ActiveShapeModel::shape)
+      .def_readonly("neighbours", &ActiveShapeModel::neighbours)
+      .def_readonly("profile_mean", &ActiveShapeModel::profile_mean)
+      .def_readonly("profile_cost_p90", &ActiveShapeModel::profile_cost_p90)
+      .def_readonly("ink_hit_rate", &ActiveShapeModel::ink_hit_rate,
+                    "#L: share of training sketches with ink at the landmark")
+      .def_readonly("pose_scale", &ActiveShapeModel::pose_scale)
+      .def_readonly("pose_rotation", &ActiveShapeModel::pose_rotation)
+      .def_readonly("pose_translation", &ActiveShapeModel::pose_translation)
+      .def_readonly("num_training_images", &ActiveShapeModel::num_training_images)
+      .def_property_readonly("num_landmarks", &ActiveShapeModel::num_landmarks)
+      .def_property_readonly("canonical_image_size", &ActiveShapeModel::canonical_image_size)
+      .def("empty", &ActiveShapeModel::empty, "True when no detector was trained.");
+  m.attr("DETECTOR_FORMAT_VERSION") = ActiveShapeModel::kFormatVersion;
+  m.attr("MIN_DETECT_IMAGE_SIDE") = kMinDetectImageSide;
+  m.attr("MAX_DETECT_IMAGE_SIDE") = kMaxDetectImageSide;
+  m.def("landmark_contour_neighbours_83", &landmark_contour_neighbours_83,
+        "#L by 2 contour neighbours of the 83 landmarks (their difference is the tangent).");
+  py::class_<ActiveShapeModelTrainer>(m, "ActiveShapeModelTrainer",
+                                      "Collects training sketches one at a time; finish() builds "
+                                      "the ActiveShapeModel.")
+      .def(py::init<const MatrixXiR&, const ActiveShapeModelOptions&>(), py::arg("neighbours"),
+           py::arg("options") = ActiveShapeModelOptions())
+      .def(
+          "add",
+          [](ActiveShapeModelTrainer& t, const ImageArray& image,
+             const Eigen::Ref<const MatrixXdR>& points) {
+            Image img = from_numpy(image);
+            MatrixXdR p = points;
+            py::gil_scoped_release release;
+            t.add(img, p);
+          },
+          py::arg("image"), py::arg("points"),
+          "Add a sketch (H by W [by C] float array, 0..1) and its #L by 2 true points (pixels).")
+      .def(
+          "add_file",
+          [](ActiveShapeModelTrainer& t, const std::string& path,
+             const Eigen::Ref<const MatrixXdR>& points) {
+            MatrixXdR p = points;
+            py::gil_scoped_release release;
+            t.add_file(path, p);
+          },
+          py::arg("path"), py::arg("points"), "add() for an image file.")
+      .def_property_readonly("size", &ActiveShapeModelTrainer::size, "Examples added so far.")
+      .def(
+          "finish",
+          [](const ActiveShapeModelTrainer& t) {
+            py::gil_scoped_release release;
+            return t.finish();
+          },
+          "Build the model (Procrustes + PCA shape model, profile models, mean pose).");
+
+  py::class_<LandmarkDetection>(m, "LandmarkDetection", "The 83 landmarks found in a sketch.")
+      .def_readonly("points", &LandmarkDetection::points, "#L by 2 pixels (y down)")
+      .def_readonly("confidence", &LandmarkDetection::confidence, "0..1")
+      .def_readonly("low_confidence", &LandmarkDetection::low_confidence)
+      .def_readonly("point_cost", &LandmarkDetection::point_cost,
+                    "#L final profile cost / the training 90th percentile")
+      .def_readonly("shape_coefficients", &LandmarkDetection::shape_coefficients,
+                    "b in units of sqrt(lambda)")
+      .def_readonly("iterations", &LandmarkDetection::iterations, "per level, coarse to fine")
+      .def_readonly("ink_support", &LandmarkDetection::ink_support,
+                    "#L: 1 ink found at an inked landmark, 0 missing, -1 not an inked landmark")
+      .def_readonly("ink_fraction", &LandmarkDetection::ink_fraction)
+      .def_readonly("ink_box", &LandmarkDetection::ink_box, "x0 y0 x1 y1 pixels");
+  py::class_<LandmarkDetector>(m, "LandmarkDetector",
+                               "Multi-resolution Active Shape Model search for the 83 landmarks.")
+      .def(py::init<const ActiveShapeModel&>(), py::arg("model"))
+      .def(
+          "detect",
+          [](const LandmarkDetector& d, const ImageArray& image,
+             const std::optional<MatrixXdR>& initial,
+             const std::optional<std::vector<bool>>& observed, int max_iterations,
+             double converged_fraction, double low_confidence_threshold) {
+            Image img = from_numpy(image);
+            const auto o =
+                detector_options(max_iterations, converged_fraction, low_confidence_threshold);
+            py::gil_scoped_release release;
+            return run_detector(d, img, initial, observed, o);
+          },
+          py::arg("image"), py::arg("initial") = py::none(), py::arg("observed") = py::none(),
+          py::arg("max_iterations_per_level") = 12, py::arg("converged_fraction") = 0.9,
+          py::arg("low_confidence_threshold") = 0.75,
+          "Detect the landmarks in an H by W [by C] float image (dark lines on light paper). "
+          "initial: optional #L by 2 starting points (observed flags mark the valid ones). Raises "
+          "ValueError for a blank, mostly dark, too small or too large image.")
+      .def(
+          "detect_file",
+          [](const LandmarkDetector& d, const std::string& path,
+             const std::optional<MatrixXdR>& initial,
+             const std::optional<std::vector<bool>>& observed, int max_iterations,
+             double converged_fraction, double low_confidence_threshold) {
+            const auto o =
+                detector_options(max_iterations, converged_fraction, low_confidence_threshold);
+            py::gil_scoped_release release;
+            const Image img = read_image(path);
+            return run_detector(d, img, initial, observed, o);
+          },
+          py::arg("path"), py::arg("initial") = py::none(), py::arg("observed") = py::none(),
+          py::arg("max_iterations_per_level") = 12, py::arg("converged_fraction") = 0.9,
+          py::arg("low_confidence_threshold") = 0.75,
+          "detect() on an image file read with OpenImageIO (raises Error if unreadable).")
+      .def("fit_shape", &LandmarkDetector::fit_shape, py::arg("points"),
+           py::arg("weights") = Eigen::VectorXd(),
+           "The closest plausible shape (similarity + |b| <= 3 sqrt(lambda)) to #L by 2 points.")
+      .def_property_readonly("model", &LandmarkDetector::model,
+                             py::return_value_policy::reference_internal);
+  m.def(
+      "generalized_procrustes",
+      [](const Eigen::Ref<const MatrixXdR>& shapes, bool tangent_space) {
+        const ProcrustesResult r = generalized_procrustes(shapes, 20, 1e-9, tangent_space);
+        return py::make_tuple(r.mean, r.aligned);
+      },
+      py::arg("shapes"), py::arg("tangent_space") = true,
+      "Generalised Procrustes analysis of #N by 2·#L shapes: (mean #L by 2, aligned #N by 2·#L).");
+}
+
+}  // namespace
+
 void bind_landmarks(py::module_& m) {
+  bind_detector(m);
   py::enum_<Projection>(m, "Projection", "Sketch camera model (paper section 5, Fig. 2).")
       .value("PERSPECTIVE", Projection::Perspective)
       .value("PARALLEL", Projection::Parallel);

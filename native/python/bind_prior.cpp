@@ -144,6 +144,11 @@ void bind_prior(py::module_& m) {
       .def_readonly("skin_tones", &StatisticalModel::skin_tones)
       .def_readonly("skin_tone_likelihood", &StatisticalModel::skin_tone_likelihood)
       .def_readwrite("metadata_json", &StatisticalModel::metadata_json)
+      .def_readwrite("detector", &StatisticalModel::detector,
+                     "The sketch landmark detector (ActiveShapeModel; empty() if not trained).")
+      .def_property_readonly(
+          "has_detector", [](const StatisticalModel& s) { return !s.detector.empty(); },
+          "True when the model file carries a trained landmark detector.")
       .def_property_readonly("num_vertices", &StatisticalModel::num_vertices)
       .def_property_readonly("num_triangles", &StatisticalModel::num_triangles)
       .def_property_readonly("num_subjects", &StatisticalModel::num_subjects)

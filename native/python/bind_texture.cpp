@@ -5,8 +5,6 @@
 
 namespace facesketch::python {
 
-Image from_numpy(const py::array_t<float, py::array::c_style | py::array::forcecast>& a);
-py::array_t<float> image_to_numpy(Image&& img);
 
 void bind_texture(py::module_& m) {
   using RefD = Eigen::Ref<const MatrixXdR>;

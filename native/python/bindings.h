@@ -6,9 +6,15 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "facesketch/io/image.h"
+
 namespace facesketch::python {
 
 namespace py = pybind11;
+
+/// An H by W (by C) float array as an Image (copied), and back (moved, no copy).
+Image from_numpy(const py::array_t<float, py::array::c_style | py::array::forcecast>& a);
+py::array_t<float> image_to_numpy(Image&& img);
 
 void bind_io(py::module_& m);
 void bind_prior(py::module_& m);

@@ -83,6 +83,10 @@ TEST(ImageIo, PngRoundTripsAt8BitsAndErrorsNameThePath) {
   const std::string path =
       (std::filesystem::temp_directory_path() / "facesketch_test.png").string();
   write_image(img, path);
+  const ImageSize size = read_image_size(path);  // the header alone agrees with the pixels
+  EXPECT_EQ(size.width, 5);
+  EXPECT_EQ(size.height, 4);
+  EXPECT_EQ(size.channels, 3);
   const Image back = read_image(path);
   ASSERT_EQ(back.width, 5);
   ASSERT_EQ(back.height, 4);
@@ -100,6 +104,8 @@ TEST(ImageIo, PngRoundTripsAt8BitsAndErrorsNameThePath) {
       (std::filesystem::temp_directory_path() / "facesketch_not_image.png").string();
   { std::ofstream(text) << "not an image"; }
   EXPECT_THROW(read_image(text), Error);
+  EXPECT_THROW(read_image_size(text), Error);
+  EXPECT_THROW(read_image_size("/nonexistent/sketch.png"), Error);
   std::remove(text.c_str());
   EXPECT_THROW(write_image(Image(), path), std::invalid_argument);
 }

@@ -15,21 +15,22 @@ transform) and Freestyle draws the silhouette, border, crease and contour edges 
 With --landmarks-out the listed template vertices (a JSON list of 83 vertex ids) are projected
 with the same camera (bpy_extras.object_utils.world_to_camera_view) and written as a FaceSketch
 landmark file (INTERFACE.md): pixels, origin top-left, y down.
+
+The scene pieces live in fs_sketch.py (shared with the batch renderer render_sketches.py).
 """
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
-from fs_scene import MM, clear_scene, import_obj  # noqa: E402
-from bpy_extras.object_utils import world_to_camera_view
-from mathutils import Vector
-
+from fs_scene import clear_scene, import_obj  # noqa: E402
+from fs_sketch import (add_camera, check_vertex_order, landmark_doc, mark_loops,  # noqa: E402
+                       project_landmarks, read_obj_vertices, set_png_output, setup_render,
+                       white_material, white_world, write_json)
 
 
 def parse_args():
@@ -55,201 +56,6 @@ def parse_args():
     return a
 
 
-def read_obj_vertices(path):
-    """The OBJ's own vertex list (model frame, mm), to check the importer kept the order."""
-    verts = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            if line.startswith("v "):
-                _, x, y, z = line.split()[:4]
-                verts.append((float(x), float(y), float(z)))
-    return verts
-
-
-def check_vertex_order(obj, src):
-    me = obj.data
-    if len(me.vertices) != len(src):
-        raise RuntimeError(f"importer changed the vertex count: {len(me.vertices)} != {len(src)}")
-    worst = 0.0
-    for v, (x, y, z) in zip(me.vertices, src):
-        e = (Vector((x * MM, -z * MM, y * MM)) - v.co).length
-        worst = max(worst, e)
-    if worst > 1e-6:
-        raise RuntimeError(f"importer changed the vertex order or frame (max {worst / MM:.4f} mm)")
-    return worst / MM
-
-
-def mark_loops(obj, loops):
-    """Mark the shortest edge path between consecutive ids of each closed loop (Freestyle marks)."""
-    import heapq
-
-    me = obj.data
-    adj = [[] for _ in me.vertices]
-    edge_of = {}
-    for e in me.edges:
-        a, b = e.vertices
-        w = (me.vertices[a].co - me.vertices[b].co).length
-        adj[a].append((b, w))
-        adj[b].append((a, w))
-        edge_of[(min(a, b), max(a, b))] = e
-
-    def path(s, t):
-        dist = {s: 0.0}
-        prev = {}
-        heap = [(0.0, s)]
-        while heap:
-            d, u = heapq.heappop(heap)
-            if u == t:
-                break
-            if d > dist[u]:
-                continue
-            for v, w in adj[u]:
-                nd = d + w
-                if nd < dist.get(v, math.inf):
-                    dist[v] = nd
-                    prev[v] = u
-                    heapq.heappush(heap, (nd, v))
-        if t not in dist:
-            raise RuntimeError(f"no edge path between vertices {s} and {t}")
-        out = [t]
-        while out[-1] != s:
-            out.append(prev[out[-1]])
-        return out[::-1]
-
-    count = 0
-    for loop in loops:
-        closed = loop.get("closed", True) if isinstance(loop, dict) else True
-        ids = [int(i) for i in (loop["vertices"] if isinstance(loop, dict) else loop)]
-        pairs = list(zip(ids, ids[1:] + ids[:1])) if closed else list(zip(ids, ids[1:]))
-        for s, t in pairs:
-            p = path(s, t)
-            for a, b in zip(p, p[1:]):
-                edge_of[(min(a, b), max(a, b))].use_freestyle_mark = True
-                count += 1
-    return count
-
-
-def white_material(obj):
-    mat = bpy.data.materials.new("sketch_white")
-    mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    em = nt.nodes.new("ShaderNodeEmission")
-    em.inputs["Color"].default_value = (1, 1, 1, 1)
-    em.inputs["Strength"].default_value = 1.0
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
-    obj.data.materials.clear()
-    obj.data.materials.append(mat)
-
-
-def white_world(scene):
-    world = bpy.data.worlds.new("sketch_world")
-    world.use_nodes = True
-    bg = world.node_tree.nodes["Background"]
-    bg.inputs["Color"].default_value = (1, 1, 1, 1)
-    bg.inputs["Strength"].default_value = 1.0
-    scene.world = world
-
-
-def add_camera(scene, size, distance_mm, focal_px):
-    cam_data = bpy.data.cameras.new("sketch_camera")
-    cam_data.type = "PERSP"
-    cam_data.sensor_fit = "HORIZONTAL"
-    cam_data.sensor_width = 36.0
-    cam_data.lens = focal_px * cam_data.sensor_width / size
-    cam_data.shift_x = cam_data.shift_y = 0.0
-    cam_data.clip_start = 0.01
-    cam_data.clip_end = 100.0
-    cam = bpy.data.objects.new("sketch_camera", cam_data)
-    scene.collection.objects.link(cam)
-    # model +Z (towards the viewer) is Blender -Y: the camera sits at (0, -D, 0) looking along +Y,
-    # with its up axis along +Z.
-    cam.location = (0.0, -distance_mm * MM, 0.0)
-    cam.rotation_euler = (math.radians(90.0), 0.0, 0.0)
-    scene.camera = cam
-    return cam
-
-
-def setup_render(scene, size, line_px, crease_deg, smooth_px):
-    r = scene.render
-    r.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.samples = 1
-    scene.cycles.use_denoising = False
-    scene.cycles.max_bounces = 0
-    r.resolution_x = r.resolution_y = size
-    r.resolution_percentage = 100
-    r.pixel_aspect_x = r.pixel_aspect_y = 1.0
-    r.film_transparent = False
-    r.use_freestyle = True
-    r.line_thickness_mode = "ABSOLUTE"
-    r.line_thickness = 1.0
-    vs = scene.view_settings
-    vs.view_transform = "Standard"
-    vs.look = "None"
-    vs.exposure = 0.0
-    vs.gamma = 1.0
-    scene.display_settings.display_device = "sRGB"
-
-    vl = scene.view_layers[0]
-    fs = vl.freestyle_settings
-    fs.mode = "EDITOR"
-    fs.crease_angle = math.radians(crease_deg)
-    fs.use_culling = False
-    fs.use_smoothness = True
-    ls = fs.linesets[0] if len(fs.linesets) else fs.linesets.new("sketch")
-    ls.select_by_visibility = True
-    ls.visibility = "VISIBLE"
-    ls.select_by_edge_types = True
-    ls.select_silhouette = True
-    ls.select_border = True
-    ls.select_crease = True
-    ls.select_contour = True
-    ls.select_external_contour = False
-    ls.select_suggestive_contour = False
-    ls.select_ridge_valley = False
-    ls.select_material_boundary = False
-    ls.select_edge_mark = True
-    lsty = ls.linestyle
-    lsty.color = (0.0, 0.0, 0.0)
-    lsty.alpha = 1.0
-    lsty.thickness = line_px
-    lsty.thickness_position = "CENTER"
-    lsty.caps = "ROUND"
-    lsty.chaining = "PLAIN"
-    lsty.use_same_object = True
-    # smooth the polyline strokes of the coarse mesh (marked feature paths zigzag otherwise)
-    geo = lsty.geometry_modifiers.new("smooth", "BEZIER_CURVE")
-    geo.error = smooth_px
-    # a light pen taper at the stroke ends
-    mod = lsty.thickness_modifiers.new("taper", "ALONG_STROKE")
-    mod.mapping = "CURVE"
-    mod.blend = "MULTIPLY"
-    mod.value_min = 0.45
-    mod.value_max = 1.0
-    curve = mod.curve
-    pts = curve.curves[0].points
-    pts[0].location = (0.0, 0.0)
-    pts[1].location = (1.0, 0.0)
-    pts.new(0.12, 1.0)
-    pts.new(0.88, 1.0)
-    curve.update()
-
-
-def project_landmarks(scene, cam, obj, ids, size):
-    me = obj.data
-    mw = obj.matrix_world
-    pts = []
-    for i in ids:
-        co = mw @ me.vertices[i].co
-        ndc = world_to_camera_view(scene, cam, co)  # x, y in 0..1 from bottom-left; z = depth
-        if ndc.z <= 0:
-            raise RuntimeError(f"landmark vertex {i} is behind the camera")
-        pts.append([ndc.x * size, (1.0 - ndc.y) * size])
-    return pts
-
-
 def main():
     a = parse_args()
     t0 = time.perf_counter()
@@ -269,12 +75,7 @@ def main():
 
     out = os.path.abspath(a.out)
     os.makedirs(os.path.dirname(out), exist_ok=True)
-    im = scene.render.image_settings
-    im.file_format = "PNG"
-    im.color_mode = "BW" if a.grayscale else "RGB"
-    im.color_depth = "8"
-    im.compression = 100
-    scene.render.filepath = out
+    set_png_output(scene, out, grayscale=a.grayscale)
     t1 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
     t2 = time.perf_counter()
@@ -288,18 +89,8 @@ def main():
         if len(ids) != 83:
             raise RuntimeError(f"{a.landmark_vertices}: expected 83 vertex ids, got {len(ids)}")
         pts = project_landmarks(scene, cam, obj, ids, a.size)
-        doc = {"format": "facesketch.landmarks", "version": 1,
-               "image": {"width": a.size, "height": a.size, "path": os.path.basename(out)},
-               "camera": {"model": "perspective", "focal_length_px": float(a.focal_px),
-                          "principal_point": [a.size / 2.0, a.size / 2.0]},
-               "points": [[round(x, 3), round(y, 3)] for x, y in pts]}
-        lo = os.path.abspath(a.landmarks_out)
-        os.makedirs(os.path.dirname(lo), exist_ok=True)
-        tmp = lo + ".tmp"
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, lo)
+        doc = landmark_doc(a.size, a.focal_px, os.path.basename(out), pts)
+        lo = write_json(a.landmarks_out, doc)
         print(f"render_sketch: wrote {lo} (83 landmarks)")
 
 

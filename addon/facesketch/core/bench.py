@@ -69,6 +69,7 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     rows.append(("eigen-surfaces prepare (one group)",
                  _median_ms(lambda: rec.solver.prepare(fs.eigen_surfaces(rec.model.deformation_group(s.group))), 5)))
     rows.extend(_texture_rows(rec, lm3, s, repeat))
+    rows.extend(_detect_rows(rec, repeat))
     if scaling:
         rows.extend(_scaling(rec, repeat))
     if build:
@@ -83,6 +84,22 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     for name, ms in rows:
         print_fn(f"{name:52s} {ms:10.2f}")
     return rows
+
+
+def _detect_rows(rec, repeat: int) -> list[tuple[str, float]]:
+    """Landmark detection on the bundled 1024 x 1024 example sketch (when the model has a
+    detector): the whole call from the PNG file, and the search alone on the decoded image."""
+    from .paths import project_data_dir
+
+    if not rec.model.has_detector:
+        return [("detect (no detector in the model)", float("nan"))]
+    from .detect import Detector
+
+    det = Detector(statistical_model=rec.model)
+    sketch = project_data_dir() / "example" / "sketch.png"
+    img = rec.fs.read_image(str(sketch))
+    return [("detect 1024^2 sketch: read PNG + ASM search", _median_ms(lambda: det.detect(sketch), repeat)),
+            ("detect 1024^2 sketch: ASM search only", _median_ms(lambda: det.native.detect(img), repeat))]
 
 
 def _texture_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:

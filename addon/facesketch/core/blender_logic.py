@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from . import landmark_file as _lf
+from .detect import LOW_CONFIDENCE  # noqa: F401  (the panel's warning threshold)
 from .paths import model_file as _model_file
 from .reconstruct import ETHNICITIES, GENDERS  # noqa: F401  (the enum items of the scene settings)
 
@@ -227,6 +228,19 @@ def landmark_file_from_points(points_px, placed, width: int, height: int,
     lf = _lf.parse(doc, where)
     # parse() keeps full precision; to_json() rounds to 0.001 px.
     return lf
+
+
+def detection_to_plane_pixels(doc: dict, width: int, height: int) -> np.ndarray:
+    """The detected points (83 by 2 pixels of the detected image) in pixels of the sketch as
+    Blender shows it (``width`` x ``height``): scaled if Blender reports another size, so the
+    empties land on the drawing either way. ValueError for non-finite points."""
+    pts = np.asarray(doc["points"], np.float64).reshape(-1, 2)
+    if len(pts) != _lf.NUM_LANDMARKS or not np.isfinite(pts).all():
+        raise ValueError("the detector returned an invalid point list")
+    w, h = doc["image"]["width"], doc["image"]["height"]
+    if (w, h) != (width, height):
+        pts = pts * np.array([width / w, height / h])
+    return pts
 
 
 def camera_dict(lf: _lf.LandmarkFile) -> dict | None:

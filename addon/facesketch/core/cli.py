@@ -69,6 +69,11 @@ def model_summary(model: str | None = None) -> dict:
         "skin_tones": [[round(float(c), 4) for c in row] for row in m.skin_tones.means],
         "skin_tone_weights": [round(float(w), 4) for w in m.skin_tones.weights],
         "registration": meta.get("registration", {}),
+        "detector": ({"trained": True,
+                      "training_images": int(m.detector.num_training_images),
+                      "shape_modes": int(m.detector.shape.num_components),
+                      "format_version": int(fs.DETECTOR_FORMAT_VERSION)}
+                     if m.has_detector else {"trained": False}),
         "model_format_version": int(fs.MODEL_FORMAT_VERSION),
         "model_file": str(f.resolve()),
     }
@@ -89,6 +94,10 @@ def _print_summary(info: dict) -> None:
         print(f"  deformation PCA {g:16s} ({d['subjects']:3d} subjects): log R "
               f"{d['log_rotation']['components']:2d} comps {100 * d['log_rotation']['explained_variance']:.1f}%, "
               f"S {d['stretch']['components']:2d} comps {100 * d['stretch']['explained_variance']:.1f}%")
+    d = info.get("detector", {})
+    print("  landmark detector: " + (f"ASM from {d['training_images']} sketches, "
+                                     f"{d['shape_modes']} shape modes" if d.get("trained")
+                                     else "none (build-model needs Blender for it)"))
     print("  skin-tone bases (sRGB): " + " ".join(
         "#%02x%02x%02x" % tuple(int(round(255 * c)) for c in t) for t in info["skin_tones"]))
 
@@ -100,13 +109,71 @@ def cmd_build_model(args) -> int:
     if args.texture_size:
         settings.texture_size = args.texture_size
     out = model_dir(args.out)
+    say = None if args.quiet else print
     try:
-        dataset.build(data=data_dir(args.data), out=out, settings=settings,
-                      progress=None if args.quiet else print)
+        dataset.build(data=data_dir(args.data), out=out, settings=settings, progress=say)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
+    if not args.no_detector:
+        build_detector(out, blender=args.blender, jobs=args.jobs, progress=say)
     if not args.quiet:
         _print_summary(model_summary(str(out)))
+    return 0
+
+
+def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progress=print) -> bool:
+    """Render the training sketches (Blender, cached) and store the trained landmark detector in
+    the model file. Without Blender the model stays detector-less (a warning; detect refuses)."""
+    from . import detect, sketches
+
+    try:
+        blender_exe = sketches.find_blender(blender)
+    except FileNotFoundError as exc:
+        print(f"facesketch: warning: {exc}; the model has no landmark detector "
+              "(tools/facesketch detect and the add-on's Detect will refuse)", file=sys.stderr)
+        return False
+    t0 = time.perf_counter()
+    sketch_dir = out / "sketches" / "train"
+    manifest = sketches.render_sketch_set(out, "train", sketch_dir, variants=DETECTOR_VARIANTS,
+                                          seed=0, blender=blender_exe, jobs=jobs,
+                                          progress=progress)
+    t1 = time.perf_counter()
+    asm = detect.train(detect.training_examples(sketch_dir), progress=progress)
+    detect.add_to_model(out / "model.fsm", asm,
+                        {"sketch_set": str(sketch_dir), "sketch_set_key": manifest["key"],
+                         "render_s": round(t1 - t0, 1),
+                         "train_s": round(time.perf_counter() - t1, 1)})
+    if progress:
+        progress(f"  detector: sketches {t1 - t0:.1f} s, training "
+                 f"{time.perf_counter() - t1:.1f} s -> {out / 'model.fsm'}")
+    return True
+
+
+#: Training renders per subject (each with its own style).
+DETECTOR_VARIANTS = 2
+
+
+def cmd_detect(args) -> int:
+    from . import detect
+
+    image = Path(args.sketch)
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise CliError(f"{out}: is a directory; --out names the landmark file to write")
+    try:
+        det = detect.Detector(args.model)
+    except FileNotFoundError as exc:
+        raise CliError(str(exc)) from exc
+    except detect.DetectorMissing as exc:
+        raise CliError(str(exc)) from exc
+    doc = detect.detect_file(image, out, initial=args.initial, detector=det)
+    d = doc["detection"]
+    flag = "  LOW CONFIDENCE: check the points" if d["low_confidence"] else ""
+    if not args.quiet:
+        print(f"{out}: 83 landmarks, confidence {d['confidence']:.2f}, "
+              f"{d['timings_ms']['total']:.0f} ms{flag}")
+    elif flag:
+        print(f"facesketch: warning: {out}: low confidence {d['confidence']:.2f}", file=sys.stderr)
     return 0
 
 
@@ -236,6 +303,17 @@ def cmd_evaluate(args) -> int:
     from .paths import REPO_DIR
 
     out = Path(args.out) if args.out else REPO_DIR / "build" / "evaluation"
+    if args.detector:
+        from . import detect, detect_eval
+
+        if args.subjects is not None or args.quick:
+            raise CliError("--detector evaluates all held-out sketches: drop --subjects/--quick")
+        try:
+            detect_eval.evaluate(model=args.model, out=out, blender=args.blender,
+                                 figures_dir=None if args.no_figures else REPO_DIR / "docs")
+        except (FileNotFoundError, detect.DetectorMissing) as exc:
+            raise CliError(str(exc)) from exc
+        return 0
     # Full runs write the figures into docs/; partial runs beside the results; --quick none.
     if args.quick:
         figures = None
@@ -279,7 +357,18 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", help="output directory (default $FACESKETCH_MODEL, else build/model)")
     b.add_argument("--texture-size", type=int, default=0, help="dataset texture size (512)")
     b.add_argument("--quiet", action="store_true", help="print nothing")
+    b.add_argument("--no-detector", action="store_true",
+                   help="skip the landmark detector (its training sketches need Blender)")
+    b.add_argument("--blender", help="Blender executable (default $BLENDER, else blender on PATH)")
+    b.add_argument("--jobs", type=int, default=2, help="parallel Blender renders (2)")
     b.set_defaults(func=cmd_build_model)
+    de = sub.add_parser("detect", help="find the 83 landmarks in a sketch image (ASM)")
+    de.add_argument("sketch", help="the sketch image (PNG, JPEG, ...; dark lines on light paper)")
+    de.add_argument("--out", required=True, help="landmark file to write (INTERFACE.md)")
+    de.add_argument("--initial", help="landmark file whose points start the search")
+    de.add_argument("--model", help="model directory or file (default build/model)")
+    de.add_argument("--quiet", action="store_true", help="print only warnings")
+    de.set_defaults(func=cmd_detect)
     i = sub.add_parser("info", help="summarise the built model")
     i.add_argument("--json", action="store_true", help="one JSON object (INTERFACE.md)")
     i.add_argument("--model", help="model directory or file (default build/model)")
@@ -314,6 +403,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", help="output directory (default build/evaluation)")
     ev.add_argument("--subjects", type=int, default=None, help="first N held-out subjects (30)")
     ev.add_argument("--quick", action="store_true", help="5 subjects, 1 px noise only, no figures")
+    ev.add_argument("--detector", action="store_true",
+                    help="evaluate the landmark detector on the held-out sketches instead "
+                         "(renders them with Blender on first use)")
+    ev.add_argument("--blender", help="Blender executable for --detector")
+    ev.add_argument("--no-figures", action="store_true", help="with --detector: no figure")
     ev.set_defaults(func=cmd_evaluate)
     # ---- end evaluate
     pa = sub.add_parser("package-addon", help="build the installable Blender add-on zip")

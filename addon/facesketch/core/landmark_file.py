@@ -94,16 +94,22 @@ def _num(v, what: str, where: str) -> float:
     return f
 
 
+def check_format(doc, where: str, fmt: str, version: int, what: str) -> None:
+    """A FaceSketch JSON document of ``fmt`` and ``version`` (``what`` names it in messages:
+    "landmark file", "sketch set manifest"); ValueError otherwise."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: not a FaceSketch {what} (expected a JSON object)")
+    if doc.get("format") != fmt:
+        raise ValueError(f"{where}: not a FaceSketch {what} (format is "
+                         f"{json.dumps(doc.get('format'))}, expected \"{fmt}\")")
+    if doc.get("version") != version:
+        raise ValueError(f"{where}: unsupported {what} version {json.dumps(doc.get('version'))}"
+                         f" (this FaceSketch reads version {version})")
+
+
 def parse(doc, where: str = "<landmarks>") -> LandmarkFile:
     """Validate a parsed JSON document; raises ValueError naming ``where`` and the problem."""
-    if not isinstance(doc, dict):
-        raise ValueError(f"{where}: not a FaceSketch landmark file (expected a JSON object)")
-    if doc.get("format") != FORMAT:
-        raise ValueError(f"{where}: not a FaceSketch landmark file (format is "
-                         f"{json.dumps(doc.get('format'))}, expected \"{FORMAT}\")")
-    if doc.get("version") != VERSION:
-        raise ValueError(f"{where}: unsupported landmark file version {json.dumps(doc.get('version'))}"
-                         f" (this FaceSketch reads version {VERSION})")
+    check_format(doc, where, FORMAT, VERSION, "landmark file")
     image = doc.get("image")
     if not isinstance(image, dict):
         raise ValueError(f"{where}: missing \"image\" object with width and height")

@@ -30,6 +30,8 @@ class Session:
         self._rec = None
         self._rec_file: Path | None = None
         self._entries = None
+        self._det = None
+        self._det_model = None
         self.last_solve: Solve | None = None
         self.throttle = bl.Throttle()
         self.tracker = bl.MoveTracker()
@@ -75,7 +77,19 @@ class Session:
                 progress(0.5, "model loaded")
         return self._rec
 
+    def detector(self, rec):
+        """The landmark detector of the Reconstructor's model (prepared once per model;
+        DetectorMissing, a RuntimeError, when the model has none)."""
+        if self._det is None or self._det_model is not rec.model:
+            from .detect import Detector
+
+            self._det = Detector(statistical_model=rec.model)
+            self._det_model = rec.model
+        return self._det
+
     def drop(self) -> None:
+        self._det = None
+        self._det_model = None
         self._rec = None
         self._rec_file = None
         self.last_solve = None

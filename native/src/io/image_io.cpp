@@ -37,6 +37,16 @@ Image read_image(const std::string& path) {
   return img;
 }
 
+ImageSize read_image_size(const std::string& path) {
+  if (!std::filesystem::is_regular_file(path)) throw Error(path + ": no such image file");
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw Error(path + ": not a readable image (" + OIIO::geterror() + ")");
+  const OIIO::ImageSpec& spec = in->spec();
+  ImageSize s{spec.width, spec.height, spec.nchannels};
+  in->close();
+  return s;
+}
+
 void write_image(const Image& image, const std::string& path) {
   if (image.empty() || image.channels <= 0 ||
       image.pixels.size() != static_cast<size_t>(image.width) * image.height * image.channels)

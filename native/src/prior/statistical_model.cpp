@@ -96,6 +96,7 @@ void save_statistical_model(const StatisticalModel& m, const std::string& path) 
   a.put("skin_tones.covariances", m.skin_tones.covariances);
   a.put("skin_tones.likelihood", m.skin_tone_likelihood);
   a.put_string("metadata", m.metadata_json);
+  if (!m.detector.empty()) put_active_shape_model(a, "detector.", m.detector);
   a.save(path, StatisticalModel::kKind, StatisticalModel::kFormatVersion);
 }
 
@@ -140,6 +141,7 @@ StatisticalModel load_statistical_model(const std::string& path) {
     m.skin_tones.covariances = a.matrix("skin_tones.covariances");
     m.skin_tone_likelihood = a.matrix("skin_tones.likelihood");
     m.metadata_json = a.string("metadata");
+    if (a.has("detector.header")) m.detector = get_active_shape_model(a, "detector.");
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }

@@ -15,4 +15,13 @@ constexpr int kMaxImageSide = 16384;
 /// kMaxImageSide on a side.
 Image read_image(const std::string& path);
 
+/// Width, height and channel count of an image file, from its header only (nothing decoded).
+/// Throws facesketch::Error like read_image for a missing or unreadable file.
+struct ImageSize {
+  int width = 0;
+  int height = 0;
+  int channels = 0;
+};
+ImageSize read_image_size(const std::string& path);
+
 }  // namespace facesketch

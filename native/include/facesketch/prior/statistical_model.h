@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "facesketch/landmarks/active_shape_model.h"
 #include "facesketch/prior/gaussian_mixture.h"
 #include "facesketch/prior/pca.h"
 #include "facesketch/types.h"
@@ -30,7 +31,8 @@ struct LandmarkRegion {
 
 /// The statistical face prior of paper section 4, built from the registered training set.
 struct StatisticalModel {
-  static constexpr std::uint32_t kFormatVersion = 1;
+  /// 2: adds the optional sketch landmark detector (section "detector.").
+  static constexpr std::uint32_t kFormatVersion = 2;
   static constexpr const char* kKind = "facesketch.model";
 
   // Template (every mesh shares its topology and vertex order).
@@ -54,6 +56,10 @@ struct StatisticalModel {
   std::vector<DeformationPca> deformation;  ///< [0] = "all", then one per gender × ethnicity
   GaussianMixture skin_tones;      ///< 10 components; means = the user-facing skin-tone bases
   MatrixXdR skin_tone_likelihood;  ///< ψ_Texture: #N by #K, rows sum to 1
+
+  /// The sketch landmark detector (Active Shape Model); empty() when the model was built
+  /// without training sketches.
+  ActiveShapeModel detector;
 
   std::string metadata_json;  ///< provenance and build settings (free-form JSON object)
 

@@ -1,0 +1,203 @@
+"""Automatic landmark detection on sketch images (Active Shape Model), bpy-free.
+
+The detector is the native ``LandmarkDetector`` (C++): a Procrustes-aligned PCA shape model of
+the 83 points, normalised gradient-profile models along the contour normals at 3 resolutions,
+search from coarse to fine with the shape held within ±3σ, initialised from the extent of the
+ink (or from initial points, e.g. the user's empties). It is trained here, from sketches the
+project renders itself (:mod:`.sketches`), and stored in the model file (section ``detector.``,
+versioned with it).
+
+Output: a landmark file (INTERFACE.md) without a camera (the README's defaults apply) plus a
+``"detection"`` object: method, confidence 0..1, ``low_confidence`` flag, per-level iterations,
+the ink box and the timings. A low-confidence result is still written (the user is expected to
+adjust the points) but flagged; a picture that is not a line drawing at all is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import landmark_file as _lf
+from . import native as _native
+from .paths import model_file as _model_file
+
+#: Detection refuses images smaller or larger than this (pixels per side); see the README.
+MIN_SIDE = 64
+MAX_SIDE = 8192
+#: Below this confidence the result carries ``"low_confidence": true``.
+LOW_CONFIDENCE = 0.75
+#: Files larger than this are refused before decoding (a sketch PNG is far smaller).
+MAX_FILE_BYTES = 256 * 1024 * 1024
+
+
+class DetectorMissing(RuntimeError):
+    """The model file carries no trained detector."""
+
+
+# ------------------------------------------------------------------------------- training
+def training_examples(manifest_dir: os.PathLike | str) -> list[tuple[Path, np.ndarray]]:
+    """(image path, 83 by 2 true points) of every item of a rendered sketch set."""
+    from . import sketches as _sk
+
+    d = Path(manifest_dir)
+    manifest = _sk.load_sketch_set(d)
+    out = []
+    for item in manifest["items"]:
+        lf = _lf.read(d / item["landmarks"])
+        if lf.placed != len(lf.points):
+            raise ValueError(f"{d / item['landmarks']}: a training file must place all points")
+        out.append((d / item["image"], np.asarray(lf.points, float)))
+    return out
+
+
+def train(examples: list[tuple[Path, np.ndarray]], options: dict | None = None,
+          progress=None):
+    """Train the native ActiveShapeModel on (image, points) pairs."""
+    fs = _native.load()
+    o = fs.ActiveShapeModelOptions()
+    for k, v in (options or {}).items():
+        if not hasattr(o, k):
+            raise ValueError(f"unknown detector option {k!r}")
+        setattr(o, k, v)
+    trainer = fs.ActiveShapeModelTrainer(fs.landmark_contour_neighbours_83(), o)
+    t0 = time.perf_counter()
+    for n, (img, pts) in enumerate(examples):
+        trainer.add_file(str(img), np.ascontiguousarray(pts, float))
+        if progress and (n + 1) % 50 == 0:
+            progress(f"  detector: {n + 1}/{len(examples)} training sketches")
+    asm = trainer.finish()
+    if progress:
+        progress(f"  detector: ASM from {trainer.size} sketches, {asm.shape.num_components} shape "
+                 f"modes ({100 * asm.shape.explained_variance:.1f}%), "
+                 f"{time.perf_counter() - t0:.1f} s")
+    return asm
+
+
+def add_to_model(model_path: os.PathLike | str, asm, info: dict | None = None) -> None:
+    """Store the detector in the model file (rewritten atomically)."""
+    fs = _native.load()
+    m = fs.load_statistical_model(str(model_path))
+    m.detector = asm
+    meta = json.loads(m.metadata_json or "{}")
+    meta["detector"] = dict(info or {}, training_images=int(asm.num_training_images),
+                            shape_modes=int(asm.shape.num_components),
+                            format_version=int(fs.DETECTOR_FORMAT_VERSION))
+    m.metadata_json = json.dumps(meta)
+    m.save(str(model_path))
+
+
+# ------------------------------------------------------------------------------- detection
+class Detector:
+    """A loaded detector (the model file is read once)."""
+
+    def __init__(self, model: os.PathLike | str | None = None, statistical_model=None):
+        self.fs = _native.load()
+        self.model_file = _model_file(model) if statistical_model is None else None
+        m = statistical_model or self.fs.load_statistical_model(str(self.model_file))
+        if not m.has_detector:
+            raise DetectorMissing(
+                f"{self.model_file or 'the model'}: the model has no landmark detector; rebuild it "
+                "with tools/facesketch build-model (Blender is needed to render its training "
+                "sketches)")
+        self.native = self.fs.LandmarkDetector(m.detector)
+        self.num_landmarks = int(m.detector.num_landmarks)
+
+    def detect(self, image_path: os.PathLike | str, initial: np.ndarray | None = None,
+               observed: np.ndarray | None = None) -> dict:
+        """Landmark document for the sketch at ``image_path`` (raises ValueError on bad input)."""
+        path = Path(image_path)
+        if not path.is_file():
+            raise ValueError(f"{path}: no such image file")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ValueError(f"{path}: {path.stat().st_size} bytes is too large for a sketch")
+        t0 = time.perf_counter()
+        try:
+            w, h, _ = self.fs.read_image_size(str(path))  # the header only: refuse before decoding
+            if min(w, h) < MIN_SIDE or max(w, h) > MAX_SIDE:
+                raise ValueError(f"{path}: the image is {w}x{h} pixels; detection needs "
+                                 f"{MIN_SIDE} to {MAX_SIDE} pixels per side")
+            img = self.fs.read_image(str(path))
+        except RuntimeError as exc:  # facesketch Error: missing, not an image, undecodable
+            raise ValueError(str(exc)) from None
+        t1 = time.perf_counter()
+        h, w = img.shape[:2]
+        kwargs = {"low_confidence_threshold": LOW_CONFIDENCE}
+        if initial is not None:
+            init = np.asarray(initial, float).reshape(self.num_landmarks, 2)
+            obs = (np.isfinite(init).all(axis=1) if observed is None
+                   else np.asarray(observed, bool) & np.isfinite(init).all(axis=1))
+            kwargs.update(initial=np.ascontiguousarray(np.nan_to_num(init)),
+                          observed=[bool(o) for o in obs])
+        try:
+            r = self.native.detect(img, **kwargs)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        t2 = time.perf_counter()
+        pts = np.asarray(r.points)
+        doc = {"format": _lf.FORMAT, "version": _lf.VERSION,
+               "image": {"width": int(w), "height": int(h), "path": path.name},
+               "points": [[round(float(x), 3), round(float(y), 3)] for x, y in pts],
+               "detection": {
+                   "method": "asm",
+                   "confidence": round(float(r.confidence), 4),
+                   "low_confidence": bool(r.low_confidence),
+                   "initialisation": "points" if initial is not None else "ink",
+                   "iterations": [int(i) for i in r.iterations],
+                   "ink_box": [round(float(v), 1) for v in r.ink_box],
+                   "timings_ms": {"read": round(1e3 * (t1 - t0), 2),
+                                  "search": round(1e3 * (t2 - t1), 2),
+                                  "total": round(1e3 * (t2 - t0), 2)}}}
+        if not np.isfinite(pts).all():
+            raise ArithmeticError(f"{path}: the detector produced non-finite points")
+        return doc
+
+
+def write(doc: dict, out: os.PathLike | str) -> Path:
+    """Write a detection document atomically (one point per line); ``image.path`` is made
+    relative to the output file when possible."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    head = {k: v for k, v in doc.items() if k != "points"}
+    text = json.dumps(head, indent=1)[:-2]
+    pts = ",\n  ".join(json.dumps(p) for p in doc["points"])
+    tmp = out.with_name(f".tmp-{out.name}")
+    tmp.write_text(f'{text},\n "points": [\n  {pts}\n ]\n}}\n', encoding="utf-8")
+    os.replace(tmp, out)
+    return out
+
+
+def relative_image_path(image: Path, out: Path) -> str:
+    """The image's path as the landmark file beside ``out`` refers to it."""
+    try:
+        return os.path.relpath(image.resolve(), out.resolve().parent)
+    except ValueError:  # another drive
+        return str(image.resolve())
+
+
+def detect_file(image: os.PathLike | str, out: os.PathLike | str | None = None,
+                model: os.PathLike | str | None = None, initial: os.PathLike | str | None = None,
+                detector: Detector | None = None) -> dict:
+    """Detect in ``image``; with ``initial`` (a landmark file) start from its points; with
+    ``out`` write the landmark file there."""
+    det = detector or Detector(model)
+    init = obs = None
+    if initial is not None:
+        lf = _lf.read(initial)
+        init, obs = lf.points, lf.observed
+    doc = det.detect(image, init, obs)
+    if out is not None:
+        doc["image"]["path"] = relative_image_path(Path(image), Path(out))
+        write(doc, out)
+    return doc
+
+
+# ------------------------------------------------------------------------------- evaluation
+def interocular(points: np.ndarray) -> float:
+    """Distance between the eye centres (the means of each eye's 8 points)."""
+    p = np.asarray(points, float)
+    return float(np.linalg.norm(p[0:8].mean(axis=0) - p[8:16].mean(axis=0)))

@@ -1,0 +1,262 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "facesketch/landmarks/landmark_detector.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "asm_common.h"
+#include "facesketch/landmarks/procrustes_2d.h"
+
+namespace facesketch {
+
+namespace {
+
+constexpr double kMaxInkFraction = 0.4;
+constexpr long kMinInkPixels = 30;
+
+/// The shape-model fit of paper-free ASM: similarity + clamped b.
+struct ShapeFit {
+  MatrixXdR points;           ///< #L by 2, in the target's frame
+  Eigen::VectorXd b;          ///< clamped coefficients
+  double mahalanobis2 = 0.0;  ///< Σ (b_i / √λ_i)² before clamping
+};
+
+ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eigen::VectorXd& w) {
+  const int l = m.num_landmarks();
+  const int k = m.shape.num_components();
+  const MatrixXdR mean = Eigen::Map<const MatrixXdR>(m.shape.mean.data(), l, 2);
+  const Eigen::VectorXd sd = m.shape.variances.cwiseMax(1e-18).cwiseSqrt();
+  Eigen::VectorXd wc(2 * l);
+  for (int i = 0; i < l; ++i) wc[2 * i] = wc[2 * i + 1] = w[i];
+  // normal matrix Φ W Φᵀ + ε Λ⁻¹: a weak prior (a point noise of ~0.1 % of the shape size) that
+  // only matters when points are missing (with all points weighted alike Φ Φᵀ = I)
+  const bool missing = (w.array() <= 0).any();
+  const double eps = missing ? 1e-6 * w.sum() / l : 0.0;
+  Eigen::MatrixXd a = m.shape.components * wc.asDiagonal() * m.shape.components.transpose();
+  a.diagonal() += eps * m.shape.variances.cwiseMax(1e-18).cwiseInverse();
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(a);
+  ShapeFit fit;
+  fit.b = Eigen::VectorXd::Zero(k);
+  Similarity2d pose;
+  for (int it = 0; it < 20; ++it) {
+    const Eigen::VectorXd xv = m.shape.mean + m.shape.components.transpose() * fit.b;
+    const MatrixXdR x = Eigen::Map<const MatrixXdR>(xv.data(), l, 2);
+    pose = fit_similarity_2d(x, target, w);
+    const MatrixXdR y = pose.inverse().apply(target);
+    const Eigen::VectorXd yv = Eigen::Map<const Eigen::VectorXd>(y.data(), 2 * l) - m.shape.mean;
+    Eigen::VectorXd b = ldlt.solve(m.shape.components * wc.cwiseProduct(yv));
+    fit.mahalanobis2 = (b.array() / sd.array()).square().sum();
+    b = b.cwiseMax(-3.0 * sd).cwiseMin(3.0 * sd);
+    const double change = (b - fit.b).norm();
+    fit.b = b;
+    if (change < 1e-7) break;
+  }
+  (void)mean;
+  const Eigen::VectorXd xv = m.shape.mean + m.shape.components.transpose() * fit.b;
+  const MatrixXdR x = Eigen::Map<const MatrixXdR>(xv.data(), l, 2);
+  pose = fit_similarity_2d(x, target, w);
+  fit.points = pose.apply(x);
+  fit.b = fit.b.cwiseQuotient(sd);
+  return fit;
+}
+
+double profile_cost(const ActiveShapeModel& m, int level, int i, const double* g) {
+  const int p = m.profile_length();
+  const auto mu = m.profile_mean[level].row(i);
+  const auto inv = m.profile_inverse[level].block(i * p, 0, p, p);
+  double d[64];
+  for (int j = 0; j < p; ++j) d[j] = g[j] - mu[j];
+  double c = 0;
+  for (int r = 0; r < p; ++r) {
+    double acc = 0;
+    for (int j = 0; j < p; ++j) acc += inv(r, j) * d[j];
+    c += d[r] * acc;
+  }
+  return c;
+}
+
+}  // namespace
+
+LandmarkDetector::LandmarkDetector(const ActiveShapeModel& model) : model_(model) {
+  if (model_.empty() || model_.shape.num_components() == 0 ||
+      static_cast<int>(model_.profile_mean.size()) != model_.options.levels)
+    throw std::invalid_argument(
+        "LandmarkDetector: the model has no trained detector (build the model with sketches)");
+  if (model_.profile_length() > 64)
+    throw std::invalid_argument("LandmarkDetector: profiles longer than 64 samples");
+}
+
+LandmarkDetection LandmarkDetector::detect(const Image& sketch,
+                                           const LandmarkDetectorOptions& options) const {
+  return search(sketch, nullptr, nullptr, options);
+}
+
+LandmarkDetection LandmarkDetector::detect(const Image& sketch,
+                                           const Eigen::Ref<const MatrixXdR>& initial_points,
+                                           const std::vector<bool>& observed,
+                                           const LandmarkDetectorOptions& options) const {
+  const int l = model_.num_landmarks();
+  if (initial_points.rows() != l || initial_points.cols() != 2 ||
+      static_cast<int>(observed.size()) != l)
+    throw std::invalid_argument(
+        "LandmarkDetector::detect: expected " + std::to_string(l) + " by 2 initial points and " +
+        std::to_string(l) + " observed flags, got " + std::to_string(initial_points.rows()) +
+        " by " + std::to_string(initial_points.cols()) + " and " + std::to_string(observed.size()));
+  int count = 0;
+  for (int i = 0; i < l; ++i)
+    if (observed[i]) {
+      if (!initial_points.row(i).allFinite())
+        throw std::invalid_argument("LandmarkDetector::detect: initial point " + std::to_string(i) +
+                                    " is not finite");
+      ++count;
+    }
+  if (count < 3)
+    throw std::invalid_argument("LandmarkDetector::detect: need at least 3 initial points, got " +
+                                std::to_string(count));
+  const MatrixXdR init = initial_points;
+  return search(sketch, &init, &observed, options);
+}
+
+MatrixXdR LandmarkDetector::fit_shape(const Eigen::Ref<const MatrixXdR>& points,
+                                      const Eigen::VectorXd& weights) const {
+  const int l = model_.num_landmarks();
+  if (points.rows() != l || points.cols() != 2 || !points.allFinite())
+    throw std::invalid_argument("LandmarkDetector::fit_shape: expected " + std::to_string(l) +
+                                " by 2 finite points");
+  const Eigen::VectorXd w = weights.size() ? weights : Eigen::VectorXd::Ones(l);
+  if (w.size() != l || (w.array() < 0).any())
+    throw std::invalid_argument("LandmarkDetector::fit_shape: bad weights");
+  return fit_model(model_, points, w).points;
+}
+
+LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR* initial,
+                                           const std::vector<bool>* observed,
+                                           const LandmarkDetectorOptions& opt) const {
+  const ActiveShapeModel& m = model_;
+  const ActiveShapeModelOptions& o = m.options;
+  if (sketch.width < kMinDetectImageSide || sketch.height < kMinDetectImageSide ||
+      sketch.width > kMaxDetectImageSide || sketch.height > kMaxDetectImageSide)
+    throw std::invalid_argument("the sketch is " + std::to_string(sketch.width) + "x" +
+                                std::to_string(sketch.height) + " pixels; the detector accepts " +
+                                std::to_string(kMinDetectImageSide) + " to " +
+                                std::to_string(kMaxDetectImageSide) + " pixels per side");
+  if (opt.max_iterations_per_level < 1 || !(opt.converged_fraction > 0) ||
+      !(opt.converged_fraction <= 1))
+    throw std::invalid_argument("LandmarkDetectorOptions: a value is out of range");
+  const InkStatistics stats = ink_statistics(sketch);
+  if (stats.ink_pixels < kMinInkPixels)
+    throw std::invalid_argument("the sketch is blank: " + std::to_string(stats.ink_pixels) +
+                                " ink pixels (dark lines on light paper are expected)");
+  if (stats.ink_fraction > kMaxInkFraction)
+    throw std::invalid_argument(
+        "the picture is " + std::to_string(static_cast<int>(std::round(100 * stats.ink_fraction))) +
+        "% ink: not a line drawing (dark lines on light paper are expected)");
+
+  const int l = m.num_landmarks();
+  const int size = m.canonical_image_size();
+  const MatrixXdR mean = Eigen::Map<const MatrixXdR>(m.shape.mean.data(), l, 2);
+  Similarity2d mean_pose;
+  mean_pose.a = m.pose_scale * std::cos(m.pose_rotation);
+  mean_pose.b = m.pose_scale * std::sin(m.pose_rotation);
+  mean_pose.t = m.pose_translation;
+
+  detail::CanonicalFrame frame;
+  Eigen::VectorXd w0 = Eigen::VectorXd::Ones(l);
+  MatrixXdR q;
+  if (initial) {
+    for (int i = 0; i < l; ++i) w0[i] = (*observed)[i] ? 1.0 : 0.0;
+    const Similarity2d s = fit_similarity_2d(mean, *initial, w0);
+    // the frame in which the initial points have the mean training size and position
+    frame.scale = m.pose_scale / s.scale();
+    frame.half = 0.5 * size;
+    frame.centre = s.t - (m.pose_translation.array() - frame.half).matrix() / frame.scale;
+    MatrixXdR init = frame.to_canonical(*initial);
+    for (int i = 0; i < l; ++i)
+      if (!(*observed)[i]) init.row(i).setZero();
+    q = fit_model(m, init, w0).points;
+  } else {
+    frame = detail::frame_from_ink_box(stats, o, size);
+    q = mean_pose.apply(mean);
+  }
+  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, frame, o, size);
+
+  LandmarkDetection r;
+  const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
+  const int span = k + ns;
+  std::vector<double> grad(2 * span + 1), prof(p);
+  const int start = initial ? std::min(1, o.levels - 1) : o.levels - 1;
+  Eigen::VectorXd ones = Eigen::VectorXd::Ones(l);
+  double mahalanobis2 = 0.0;
+  for (int lv = start; lv >= 0; --lv) {
+    const double f = 1.0 / (1 << lv);
+    int it = 0;
+    for (; it < opt.max_iterations_per_level; ++it) {
+      const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
+      MatrixXdR target = q;
+      int close = 0;
+      for (int i = 0; i < l; ++i) {
+        const Eigen::Vector2d n = normals.row(i).transpose();
+        detail::sample_gradients(pyramid[lv], q.row(i).transpose() * f, n, span, grad.data());
+        double best = std::numeric_limits<double>::infinity();
+        int best_j = 0;
+        for (int j = -ns; j <= ns; ++j) {
+          std::copy(grad.begin() + (j + ns), grad.begin() + (j + ns) + p, prof.begin());
+          detail::normalise_profile(prof.data(), p);
+          const double c = profile_cost(m, lv, i, prof.data()) + 1e-9 * std::abs(j);
+          if (c < best) {
+            best = c;
+            best_j = j;
+          }
+        }
+        target.row(i) += (best_j / f) * n.transpose();
+        if (2 * std::abs(best_j) <= ns) ++close;
+      }
+      const ShapeFit fit = fit_model(m, target, ones);
+      q = fit.points;
+      mahalanobis2 = fit.mahalanobis2;
+      r.shape_coefficients = fit.b;
+      if (close >= opt.converged_fraction * l) {
+        ++it;
+        break;
+      }
+    }
+    r.iterations.push_back(it);
+  }
+
+  // confidence: ink at the final "inked" landmarks, and shape plausibility
+  const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
+  const float peak = detail::peak_ink(pyramid[0]);
+  r.point_cost.resize(l);
+  r.ink_support = Eigen::VectorXd::Constant(l, -1.0);
+  int inked = 0, supported = 0;
+  for (int i = 0; i < l; ++i) {
+    const Eigen::Vector2d qi = q.row(i).transpose(), ni = normals.row(i).transpose();
+    detail::sample_gradients(pyramid[0], qi, ni, k, prof.data());
+    detail::normalise_profile(prof.data(), p);
+    r.point_cost[i] = profile_cost(m, 0, i, prof.data()) / m.profile_cost_p90[0][i];
+    if (m.ink_hit_rate[i] >= 0.9) {
+      ++inked;
+      const bool near = detail::ink_near(pyramid[0], peak, qi, ni, ActiveShapeModel::kInkReach);
+      r.ink_support[i] = near ? 1.0 : 0.0;
+      if (near) ++supported;
+    }
+  }
+  const double support = inked ? static_cast<double>(supported) / inked : 0.0;
+  // a shape from the model's Gaussian has D² ~ χ²(K): mean K, sd √(2K); the searched points
+  // carry their own noise into every (also the smallest) component, so allow twice K + 4 sd
+  const double kdim = m.shape.num_components();
+  const double d2_max = 2.0 * (kdim + 4.0 * std::sqrt(2.0 * kdim));
+  const double plausibility = mahalanobis2 <= d2_max ? 1.0 : d2_max / mahalanobis2;
+  r.confidence = support * plausibility;
+  r.low_confidence = r.confidence < opt.low_confidence_threshold;
+  r.points = frame.to_image(q);
+  r.ink_fraction = stats.ink_fraction;
+  r.ink_box << stats.box_min.x(), stats.box_min.y(), stats.box_max.x(), stats.box_max.y();
+  return r;
+}
+
+}  // namespace facesketch
