@@ -4,7 +4,9 @@ import_sketch(example) -> detect_landmarks() with no empties: 83 empties created
 points (saved with save_landmarks and compared with the example's true landmarks: mean error
 < 5 % of the inter-ocular distance), the confidence shown in the scene settings -> the empties
 dragged off by 15 px and detect_landmarks(from_landmarks=True) pulls them back -> reconstruct
-from the detected points. First of all a blank sketch is refused with an ERROR report.
+from the detected points. First of all a blank sketch is refused with an ERROR report; the
+example is imported from a copy that is then overwritten on disk (detection uses the pixels
+Blender shows).
 """
 
 import json
@@ -51,7 +53,12 @@ except RuntimeError as exc:
 c.equal(r, {'CANCELLED'}, "detect_landmarks(blank)")
 c.check("blank" in msg, f"no 'blank' in the error: {msg!r}")
 c.check(bpy.data.collections.get("FaceSketch Landmarks") is None, "a failed detection made empties")
-c.equal(ops.import_sketch(filepath=str(EXAMPLE / "sketch.png")), {'FINISHED'}, "import_sketch")
+# a copy of the example, overwritten on disk after the import: detection reads the pixels
+# Blender shows, not whatever the file holds now
+copy = tmp / "sketch_copy.png"
+copy.write_bytes((EXAMPLE / "sketch.png").read_bytes())
+c.equal(ops.import_sketch(filepath=str(copy)), {'FINISHED'}, "import_sketch")
+copy.write_bytes(blank.read_bytes())
 c.equal(scene.facesketch.detection_confidence, -1.0, "no detection yet")
 c.equal(ops.detect_landmarks(), {'FINISHED'}, "detect_landmarks")
 coll = bpy.data.collections.get("FaceSketch Landmarks")

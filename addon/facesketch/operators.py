@@ -518,6 +518,11 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
             obj = load_sketch(context, self.filepath)
         except ValueError as exc:
             raise FaceSketchError(str(exc)) from None
+        # a camera or a detection belongs to the landmarks of the previous sketch
+        s = context.scene.facesketch
+        s.camera_json = ""
+        s.landmark_source = ""
+        s.detection_confidence = -1.0
         self.report({'INFO'}, f"sketch {obj.data.size[0]}x{obj.data.size[1]} imported")
 
 
@@ -632,11 +637,8 @@ class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
     def run(self, context):
         scene = context.scene
         sketch = sketch_object(scene)
-        src = sketch.data.filepath if sketch.data else ""
-        path = Path(bpy.path.abspath(src)) if src else None
-        if path is None or not path.is_file():
-            raise FaceSketchError("the sketch image has no file on disk to detect in: import "
-                                  "it from a file (FaceSketch > Sketch)")
+        plane = sketch_plane(sketch)
+        image = sketch.data
         init = placed = None
         if self.from_landmarks:
             lf = scene_landmark_file(scene)
@@ -644,12 +646,21 @@ class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
         with _Progress(context) as progress:
             rec = reconstructor(context, progress)
             progress(0.6, "detecting the landmarks")
+            # the pixels Blender shows (packed or not, whatever the file on disk holds now)
+            ch = int(image.channels)
+            if len(image.pixels) != plane.width * plane.height * ch:
+                raise FaceSketchError(f"{image.filepath or image.name}: the sketch's pixels are "
+                                      "not available (file missing and not packed): import it "
+                                      "again")
+            flat = np.empty(plane.width * plane.height * ch, np.float32)
+            image.pixels.foreach_get(flat)
+            pixels = bl.blender_pixels_for_detection(flat, plane.width, plane.height, ch)
             try:
                 det = _session.get().detector(rec)
-                doc = det.detect(path, init, placed)
+                doc = det.detect_pixels(pixels, bpy.path.basename(image.filepath) or image.name,
+                                        init, placed)
             except RuntimeError as exc:  # no detector in the model
                 raise FaceSketchError(str(exc)) from None
-        plane = sketch_plane(sketch)
         pts = bl.detection_to_plane_pixels(doc, plane.width, plane.height)
         empties = ensure_empties(scene, sketch)
         set_landmarks_px(scene, sketch, empties, pts, placed=np.ones(len(pts), bool))

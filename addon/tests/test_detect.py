@@ -179,6 +179,39 @@ def test_cli_detect_flags_ink_that_is_not_a_face(tmp_path, native, detector):
     assert "LOW CONFIDENCE" in r.stdout
 
 
+def test_cli_detect_never_replaces_devices_or_links(tmp_path, detector):
+    r = run("detect", EXAMPLE / "sketch.png", "--out", "/dev/null")
+    assert r.returncode == 0, r.stderr
+    assert Path("/dev/null").is_char_device()
+    target = tmp_path / "target.json"
+    target.write_text("{}")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    r = run("detect", EXAMPLE / "sketch.png", "--out", link)
+    assert r.returncode == 0, r.stderr
+    assert link.is_symlink() and json.loads(target.read_text())["format"] == "facesketch.landmarks"
+
+
+def test_cli_detect_initial_file_must_match_the_sketch_size(tmp_path, detector):
+    doc = json.loads((EXAMPLE / "sketch_landmarks.json").read_text())
+    doc["image"] = {"width": 512, "height": 512}
+    doc["points"] = [[x / 2, y / 2] for x, y in doc["points"]]
+    init = tmp_path / "init512.json"
+    init.write_text(json.dumps(doc))
+    r = run("detect", EXAMPLE / "sketch.png", "--out", tmp_path / "lm.json", "--initial", init)
+    assert r.returncode == 2 and "512x512" in r.stderr and "1024x1024" in r.stderr, r.stderr
+    assert not (tmp_path / "lm.json").exists()
+
+
+def test_grey_paper_and_pencil_lines_are_read_like_ink(tmp_path, native, detector):
+    img = native.read_image(str(EXAMPLE / "sketch.png"))
+    grey = 0.55 + 0.2 * img  # lines at 55 %, paper at 75 % luminance
+    src = _write(native, tmp_path / "pencil.png", grey)
+    doc = detector.detect(src)
+    assert error_iod(doc["points"], truth_of(EXAMPLE / "sketch_landmarks.json")) < 0.05
+    assert not doc["detection"]["low_confidence"]
+
+
 def test_cli_detect_out_must_be_a_file(tmp_path, detector):
     r = run("detect", EXAMPLE / "sketch.png", "--out", tmp_path)
     assert r.returncode == 2 and "is a directory" in r.stderr

@@ -259,6 +259,34 @@ TEST(LandmarkDetector, StartsFromInitialPointsAndIgnoresUnobservedOnes) {
   EXPECT_THROW(d.detect(img, init, few), std::invalid_argument);
 }
 
+TEST(LandmarkDetector, FaintPencilOnGreyPaperReadsLikeInkOnWhite) {
+  const LandmarkDetector d(toy_model());
+  std::mt19937_64 rng(4242);
+  const MatrixXdR truth = toy_shape(rng, 512);
+  Image img = draw_toy(truth, 512, 2.0);
+  for (float& v : img.pixels) v = 0.62f + 0.13f * v;  // lines at 62 %, paper at 75 % grey
+  const InkLevels lv = ink_levels(img);
+  EXPECT_NEAR(lv.paper, 0.75, 0.01);
+  EXPECT_NEAR(lv.contrast, 0.13, 0.03);
+  const LandmarkDetection r = d.detect(img);
+  const double iod =
+      (truth.topRows(8).colwise().mean() - truth.middleRows(8, 8).colwise().mean()).norm();
+  EXPECT_LT(mean_error(r.points, truth) / iod, 0.04);
+  EXPECT_FALSE(r.low_confidence);
+}
+
+TEST(LandmarkDetector, InitialPointsOnEmptyPaperGiveLowConfidence) {
+  const LandmarkDetector d(toy_model());
+  std::mt19937_64 rng(77);
+  const MatrixXdR truth = toy_shape(rng, 600);
+  const Image img = draw_toy(truth, 600, 2.0);
+  // a small copy of the shape in an empty corner: nothing there to lock onto
+  MatrixXdR init = (truth.rowwise() - truth.colwise().mean()) * 0.2;
+  init.rowwise() += Eigen::RowVector2d(60.0, 60.0);
+  const LandmarkDetection r = d.detect(img, init, std::vector<bool>(kPoints, true));
+  EXPECT_TRUE(r.low_confidence) << "confidence " << r.confidence;
+}
+
 TEST(LandmarkDetector, RefusesBlankDarkTinyAndHugeImagesAndAnEmptyModel) {
   const LandmarkDetector d(toy_model());
   EXPECT_THROW(d.detect(Image(400, 400, 1, 1.0f)), std::invalid_argument);  // blank paper

@@ -445,6 +445,13 @@ def blender_pixels_to_image(flat, width: int, height: int, channels: int = 4) ->
     return np.ascontiguousarray(a[..., :3])
 
 
+def blender_pixels_for_detection(flat, width: int, height: int, channels: int) -> np.ndarray:
+    """Image.pixels (flat, bottom row first) -> H x W x C float32, top row first, every channel
+    kept (the detector composites an alpha channel over white paper)."""
+    a = np.asarray(flat, np.float32).reshape(height, width, channels)[::-1]
+    return np.ascontiguousarray(a)
+
+
 # ---- paths
 def build_info(package_dir) -> dict:
     """``data/build_info.json`` written by package-addon (the checkout's model path)."""

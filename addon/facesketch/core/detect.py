@@ -111,6 +111,8 @@ class Detector:
                observed: np.ndarray | None = None) -> dict:
         """Landmark document for the sketch at ``image_path`` (raises ValueError on bad input)."""
         path = Path(image_path)
+        if path.is_dir():
+            raise ValueError(f"{path}: is a directory, not an image file")
         if not path.is_file():
             raise ValueError(f"{path}: no such image file")
         if path.stat().st_size > MAX_FILE_BYTES:
@@ -118,14 +120,24 @@ class Detector:
         t0 = time.perf_counter()
         try:
             w, h, _ = self.fs.read_image_size(str(path))  # the header only: refuse before decoding
-            if min(w, h) < MIN_SIDE or max(w, h) > MAX_SIDE:
-                raise ValueError(f"{path}: the image is {w}x{h} pixels; detection needs "
-                                 f"{MIN_SIDE} to {MAX_SIDE} pixels per side")
+            check_size(w, h, str(path))
             img = self.fs.read_image(str(path))
         except RuntimeError as exc:  # facesketch Error: missing, not an image, undecodable
             raise ValueError(str(exc)) from None
-        t1 = time.perf_counter()
+        doc = self.detect_pixels(img, path.name, initial, observed)
+        t = doc["detection"]["timings_ms"]
+        t["read"] = round(1e3 * (time.perf_counter() - t0) - t["search"], 2)
+        t["total"] = round(t["read"] + t["search"], 2)
+        return doc
+
+    def detect_pixels(self, img: np.ndarray, name: str, initial: np.ndarray | None = None,
+                      observed: np.ndarray | None = None) -> dict:
+        """Landmark document for an H x W [x C] float image (0..1, top row first, an alpha
+        channel composited over white); ``name`` is the ``image.path`` written and the prefix
+        of error messages."""
+        img = np.asarray(img, np.float32)
         h, w = img.shape[:2]
+        check_size(w, h, name)
         kwargs = {"low_confidence_threshold": LOW_CONFIDENCE}
         if initial is not None:
             init = np.asarray(initial, float).reshape(self.num_landmarks, 2)
@@ -133,41 +145,44 @@ class Detector:
                    else np.asarray(observed, bool) & np.isfinite(init).all(axis=1))
             kwargs.update(initial=np.ascontiguousarray(np.nan_to_num(init)),
                           observed=[bool(o) for o in obs])
+        t1 = time.perf_counter()
         try:
             r = self.native.detect(img, **kwargs)
         except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+            raise ValueError(f"{name}: {exc}") from None
         t2 = time.perf_counter()
         pts = np.asarray(r.points)
-        doc = {"format": _lf.FORMAT, "version": _lf.VERSION,
-               "image": {"width": int(w), "height": int(h), "path": path.name},
-               "points": [[round(float(x), 3), round(float(y), 3)] for x, y in pts],
-               "detection": {
-                   "method": "asm",
-                   "confidence": round(float(r.confidence), 4),
-                   "low_confidence": bool(r.low_confidence),
-                   "initialisation": "points" if initial is not None else "ink",
-                   "iterations": [int(i) for i in r.iterations],
-                   "ink_box": [round(float(v), 1) for v in r.ink_box],
-                   "timings_ms": {"read": round(1e3 * (t1 - t0), 2),
-                                  "search": round(1e3 * (t2 - t1), 2),
-                                  "total": round(1e3 * (t2 - t0), 2)}}}
         if not np.isfinite(pts).all():
-            raise ArithmeticError(f"{path}: the detector produced non-finite points")
-        return doc
+            raise ArithmeticError(f"{name}: the detector produced non-finite points")
+        search = round(1e3 * (t2 - t1), 2)
+        return {"format": _lf.FORMAT, "version": _lf.VERSION,
+                "image": {"width": int(w), "height": int(h), "path": name},
+                "points": [[round(float(x), 3), round(float(y), 3)] for x, y in pts],
+                "detection": {
+                    "method": "asm",
+                    "confidence": round(float(r.confidence), 4),
+                    "low_confidence": bool(r.low_confidence),
+                    "initialisation": "points" if initial is not None else "ink",
+                    "iterations": [int(i) for i in r.iterations],
+                    "ink_box": [round(float(v), 1) for v in r.ink_box],
+                    "timings_ms": {"read": 0.0, "search": search, "total": search}}}
+
+
+def check_size(width: int, height: int, where: str) -> None:
+    """Refuse images the detector does not take (ValueError naming ``where``)."""
+    if min(width, height) < MIN_SIDE or max(width, height) > MAX_SIDE:
+        raise ValueError(f"{where}: the image is {width}x{height} pixels; detection needs "
+                         f"{MIN_SIDE} to {MAX_SIDE} pixels per side")
 
 
 def write(doc: dict, out: os.PathLike | str) -> Path:
     """Write a detection document atomically (one point per line); ``image.path`` is made
     relative to the output file when possible."""
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     head = {k: v for k, v in doc.items() if k != "points"}
     text = json.dumps(head, indent=1)[:-2]
     pts = ",\n  ".join(json.dumps(p) for p in doc["points"])
-    tmp = out.with_name(f".tmp-{out.name}")
-    tmp.write_text(f'{text},\n "points": [\n  {pts}\n ]\n}}\n', encoding="utf-8")
-    os.replace(tmp, out)
+    _lf.write_text_file(out, f'{text},\n "points": [\n  {pts}\n ]\n}}\n')
     return out
 
 
@@ -189,6 +204,13 @@ def detect_file(image: os.PathLike | str, out: os.PathLike | str | None = None,
     if initial is not None:
         lf = _lf.read(initial)
         init, obs = lf.points, lf.observed
+        try:
+            w, h, _ = det.fs.read_image_size(str(image))
+        except RuntimeError as exc:
+            raise ValueError(str(exc)) from None
+        if (lf.width, lf.height) != (w, h):
+            raise ValueError(f"{initial}: the initial landmarks are for a {lf.width}x{lf.height} "
+                             f"image, {Path(image).name} is {w}x{h}")
     doc = det.detect(image, init, obs)
     if out is not None:
         doc["image"]["path"] = relative_image_path(Path(image), Path(out))

@@ -213,9 +213,32 @@ def read(path: os.PathLike | str) -> LandmarkFile:
     return lf
 
 
-def write(lf: LandmarkFile, path: os.PathLike | str) -> None:
-    """Write atomically."""
+def write_text_file(path: os.PathLike | str, text: str) -> None:
+    """Write a text file atomically (a temporary beside it, then renamed), creating missing
+    folders. A symbolic link is followed (its target is written) and a device or pipe such as
+    /dev/null or /dev/stdout is written directly: neither is ever replaced by a file."""
     path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
+    if path.exists() and not path.is_file() and not path.is_dir():
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text)
+        return
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: is a directory")
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".tmp-{path.name}")
-    tmp.write_text(json.dumps(lf.to_json(), indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise
+
+
+def write(lf: LandmarkFile, path: os.PathLike | str) -> None:
+    """Write atomically (see write_text_file)."""
+    write_text_file(path, json.dumps(lf.to_json(), indent=1) + "\n")

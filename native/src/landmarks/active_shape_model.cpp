@@ -81,14 +81,16 @@ void ActiveShapeModelTrainer::add(const Image& sketch, const Eigen::Ref<const Ma
                                 std::to_string(points.cols()));
   if (!points.allFinite())
     throw std::invalid_argument("ActiveShapeModelTrainer::add: non-finite landmark coordinates");
-  const InkStatistics stats = ink_statistics(sketch);
+  const InkLevels levels = detail::sketch_levels(sketch);
+  const InkStatistics stats = ink_statistics(sketch, levels);
   if (stats.ink_pixels == 0)
     throw std::invalid_argument("ActiveShapeModelTrainer::add: the training sketch has no ink");
   ActiveShapeModel sizes;
   sizes.options = options_;
   const int size = sizes.canonical_image_size();
   const detail::CanonicalFrame frame = detail::frame_from_ink_box(stats, options_, size);
-  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, frame, options_, size);
+  const std::vector<InkImage> pyramid =
+      detail::canonical_pyramid(sketch, levels, frame, options_, size);
   const MatrixXdR q = frame.to_canonical(points);
   const MatrixXdR normals = detail::contour_normals(q, neighbours_);
   const int k = options_.profile_half_length, p = 2 * k + 1;
@@ -119,7 +121,7 @@ void ActiveShapeModelTrainer::add_file(const std::string& path,
   try {
     add(img, points);
   } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(path + ": " + e.what());
+    throw std::invalid_argument(path + ": " + std::string(e.what()));
   }
 }
 

@@ -63,8 +63,9 @@ void blur(InkImage& img, double sigma) {
 
 }  // namespace
 
-std::vector<InkImage> canonical_pyramid(const Image& picture, const CanonicalFrame& f,
-                                        const ActiveShapeModelOptions& o, int size) {
+std::vector<InkImage> canonical_pyramid(const Image& picture, const InkLevels& ink_levels,
+                                        const CanonicalFrame& f, const ActiveShapeModelOptions& o,
+                                        int size) {
   std::vector<InkImage> levels;
   levels.reserve(o.levels);
   const double footprint = 1.0 / f.scale;  // input pixels per canonical pixel
@@ -88,7 +89,7 @@ std::vector<InkImage> canonical_pyramid(const Image& picture, const CanonicalFra
                 xb = std::min(picture.width, x0 + (rx + 1) * factor);
       float acc = 0.0f;
       for (int y = ya; y < yb; ++y)
-        for (int x = xa; x < xb; ++x) acc += ink_at(picture, x, y);
+        for (int x = xa; x < xb; ++x) acc += ink_at(picture, x, y, ink_levels);
       reduced.at(rx, ry) = acc * inv_area;
     }
   }
@@ -158,8 +159,22 @@ void sample_gradients(const InkImage& level, const Eigen::Vector2d& q, const Eig
   for (int i = 0; i < 2 * half + 1; ++i) out[i] = 0.5 * (v[i + 2] - v[i]);
 }
 
+InkLevels sketch_levels(const Image& picture) {
+  const InkLevels lv = ink_levels(picture);
+  if (lv.paper < 0.4f)
+    throw std::invalid_argument("the picture is mostly dark (median luminance " +
+                                std::to_string(static_cast<int>(std::round(100 * lv.paper))) +
+                                "%): not a line drawing (dark lines on light paper are expected)");
+  if (lv.contrast < 0.1f)
+    throw std::invalid_argument(
+        "the sketch is blank: no lines darker than the paper (dark lines "
+        "on light paper are expected)");
+  return lv;
+}
+
 bool ink_near(const InkImage& level, float peak, const Eigen::Vector2d& q, const Eigen::Vector2d& n,
               double reach) {
+  if (peak < 0.05f) return false;
   const int steps = static_cast<int>(std::ceil(2.0 * reach));
   for (int i = -steps; i <= steps; ++i) {
     const double t = reach * i / steps;

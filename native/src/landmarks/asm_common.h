@@ -30,7 +30,8 @@ CanonicalFrame frame_from_ink_box(const InkStatistics& stats, const ActiveShapeM
 /// l; every level is then blurred by options.blur_sigma.
 /// (The picture is first box-averaged by the integer factor ⌊footprint⌋ over the part the frame
 /// sees, which reads every input pixel once and allocates nothing of the input's size.)
-std::vector<InkImage> canonical_pyramid(const Image& picture, const CanonicalFrame& frame,
+std::vector<InkImage> canonical_pyramid(const Image& picture, const InkLevels& levels,
+                                        const CanonicalFrame& frame,
                                         const ActiveShapeModelOptions& o, int canonical_size);
 
 /// Unit contour normals of a #L by 2 shape: the tangent p[next] − p[prev] turned by +90°.
@@ -41,7 +42,12 @@ MatrixXdR contour_normals(const MatrixXdR& shape, const MatrixXiR& neighbours);
 void sample_gradients(const InkImage& level, const Eigen::Vector2d& q, const Eigen::Vector2d& n,
                       int half, double* out);
 
-/// 1 when the level has ink of at least 30 % of its peak within ±reach pixels of q along n.
+/// Levels checked for a sketch: throws std::invalid_argument for a dark picture (median
+/// luminance < 0.4: a photo or a negative) or one without contrast (blank paper).
+InkLevels sketch_levels(const Image& picture);
+
+/// 1 when the level has ink of at least 30 % of its peak (never when the peak is below 0.05:
+/// no ink in view) within ±reach pixels of q along n.
 bool ink_near(const InkImage& level, float peak, const Eigen::Vector2d& q, const Eigen::Vector2d& n,
               double reach);
 /// The largest ink value of a level.

@@ -76,12 +76,40 @@ InkStatistics statistics(int width, int height, InkFn ink, double threshold, dou
 
 }  // namespace
 
-InkImage ink_image(const Image& image) {
+InkImage ink_image(const Image& image, const InkLevels& levels) {
   check_image(image, "ink_image");
   InkImage out(image.width, image.height);
   for (int y = 0; y < image.height; ++y)
-    for (int x = 0; x < image.width; ++x) out.at(x, y) = ink_at(image, x, y);
+    for (int x = 0; x < image.width; ++x) out.at(x, y) = ink_at(image, x, y, levels);
   return out;
+}
+
+InkLevels ink_levels(const Image& image) {
+  check_image(image, "ink_levels");
+  constexpr int kBins = 1024;
+  std::vector<long> hist(kBins, 0);
+  // every other pixel of every other row on images above 512², a quarter of the work
+  const int step = static_cast<long>(image.width) * image.height > 512L * 512L ? 2 : 1;
+  long n_sampled = 0;
+  for (int y = 0; y < image.height; y += step)
+    for (int x = (y / step) % step; x < image.width; x += step) {
+      const float l = std::clamp(luminance_at(image, x, y), 0.0f, 1.0f);
+      ++hist[std::min(kBins - 1, static_cast<int>(l * kBins))];
+      ++n_sampled;
+    }
+  const double n = static_cast<double>(n_sampled);
+  auto quantile = [&](double count) {  // luminance of the count-th darkest pixel
+    long acc = 0;
+    for (int i = 0; i < kBins; ++i) {
+      acc += hist[i];
+      if (acc >= count) return (i + 0.5f) / kBins;
+    }
+    return 1.0f;
+  };
+  InkLevels levels;
+  levels.paper = quantile(0.5 * n);
+  levels.contrast = levels.paper - quantile(std::max(5.0, 0.0005 * n));
+  return levels;
 }
 
 InkStatistics ink_statistics(const InkImage& ink, double threshold, double trim) {
@@ -90,11 +118,14 @@ InkStatistics ink_statistics(const InkImage& ink, double threshold, double trim)
       ink.width, ink.height, [&](int x, int y) { return ink.at(x, y); }, threshold, trim);
 }
 
-InkStatistics ink_statistics(const Image& image, double threshold, double trim) {
+InkStatistics ink_statistics(const Image& image, const InkLevels& levels, double threshold,
+                             double trim) {
   check_image(image, "ink_statistics");
+  if (!(levels.contrast > 0))
+    throw std::invalid_argument("ink_statistics: the ink contrast must be positive");
   return statistics(
-      image.width, image.height, [&](int x, int y) { return ink_at(image, x, y); }, threshold,
-      trim);
+      image.width, image.height, [&](int x, int y) { return ink_at(image, x, y, levels); },
+      threshold, trim);
 }
 
 }  // namespace facesketch

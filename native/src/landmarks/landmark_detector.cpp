@@ -16,7 +16,7 @@ namespace facesketch {
 namespace {
 
 constexpr double kMaxInkFraction = 0.4;
-constexpr long kMinInkPixels = 30;
+constexpr long kMinInkPixels = 10;
 
 /// The shape-model fit of paper-free ASM: similarity + clamped b.
 struct ShapeFit {
@@ -147,7 +147,8 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
   if (opt.max_iterations_per_level < 1 || !(opt.converged_fraction > 0) ||
       !(opt.converged_fraction <= 1))
     throw std::invalid_argument("LandmarkDetectorOptions: a value is out of range");
-  const InkStatistics stats = ink_statistics(sketch);
+  const InkLevels levels = detail::sketch_levels(sketch);
+  const InkStatistics stats = ink_statistics(sketch, levels);
   if (stats.ink_pixels < kMinInkPixels)
     throw std::invalid_argument("the sketch is blank: " + std::to_string(stats.ink_pixels) +
                                 " ink pixels (dark lines on light paper are expected)");
@@ -182,7 +183,7 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
     frame = detail::frame_from_ink_box(stats, o, size);
     q = mean_pose.apply(mean);
   }
-  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, frame, o, size);
+  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, levels, frame, o, size);
 
   LandmarkDetection r;
   const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
