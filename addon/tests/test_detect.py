@@ -203,6 +203,19 @@ def test_cli_detect_initial_file_must_match_the_sketch_size(tmp_path, detector):
     assert not (tmp_path / "lm.json").exists()
 
 
+def test_a_drawn_neck_is_retried_from_a_face_shaped_box(tmp_path, native, detector):
+    """Two neck lines from the jaw to the bottom edge make the ink box far taller than a face;
+    the detector retries from face-shaped boxes inside it."""
+    img = native.read_image(str(EXAMPLE / "sketch.png")).copy()
+    for x0, x1 in ((360, 380), (660, 640)):
+        for y in range(700, 1024):
+            x = int(x0 + (x1 - x0) * (y - 700) / 324)
+            img[y, x - 1:x + 2] = 0.0
+    doc = detector.detect(_write(native, tmp_path / "neck.png", img))
+    assert error_iod(doc["points"], truth_of(EXAMPLE / "sketch_landmarks.json")) < 0.05
+    assert not doc["detection"]["low_confidence"]
+
+
 def test_grey_paper_and_pencil_lines_are_read_like_ink(tmp_path, native, detector):
     img = native.read_image(str(EXAMPLE / "sketch.png"))
     grey = 0.55 + 0.2 * img  # lines at 55 %, paper at 75 % luminance

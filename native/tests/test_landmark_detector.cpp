@@ -89,8 +89,8 @@ void draw_segment(Image& img, Eigen::Vector2d a, Eigen::Vector2d b, double width
     }
 }
 
-Image draw_toy(const MatrixXdR& p, int size, double width) {
-  Image img(size, size, 1, 1.0f);
+Image draw_toy(const MatrixXdR& p, int size, double width, int height = 0) {
+  Image img(size, height > 0 ? height : size, 1, 1.0f);
   auto stroke = [&](int first, int count, bool closed) {
     for (int i = 0; i + 1 < count + (closed ? 1 : 0); ++i)
       draw_segment(img, p.row(first + i).transpose(), p.row(first + (i + 1) % count).transpose(),
@@ -273,6 +273,22 @@ TEST(LandmarkDetector, FaintPencilOnGreyPaperReadsLikeInkOnWhite) {
       (truth.topRows(8).colwise().mean() - truth.middleRows(8, 8).colwise().mean()).norm();
   EXPECT_LT(mean_error(r.points, truth) / iod, 0.04);
   EXPECT_FALSE(r.low_confidence);
+}
+
+TEST(LandmarkDetector, ATallInkBoxIsRetriedFromFaceShapedBoxes) {
+  const LandmarkDetector d(toy_model());
+  std::mt19937_64 rng(31);
+  const MatrixXdR truth = toy_shape(rng, 640);
+  Image img = draw_toy(truth, 640, 2.0, 1100);
+  const double iod =
+      (truth.topRows(8).colwise().mean() - truth.middleRows(8, 8).colwise().mean()).norm();
+  // a long "neck" from the chin to the bottom edge: the ink box grows far below the face
+  const Eigen::Vector2d chin = truth.row(35).transpose();
+  for (double dx : {-0.6 * iod, 0.6 * iod})
+    draw_segment(img, chin + Eigen::Vector2d(dx, -0.3 * iod), {chin.x() + dx, 1099.0}, 2.0);
+  const LandmarkDetection r = d.detect(img);
+  EXPECT_LT(mean_error(r.points, truth) / iod, 0.05);
+  EXPECT_FALSE(r.low_confidence) << "confidence " << r.confidence;
 }
 
 TEST(LandmarkDetector, InitialPointsOnEmptyPaperGiveLowConfidence) {

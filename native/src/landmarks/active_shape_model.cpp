@@ -112,6 +112,8 @@ void ActiveShapeModelTrainer::add(const Image& sketch, const Eigen::Ref<const Ma
                   ? 1.0
                   : 0.0;
   ink_hits_.push_back(std::move(hits));
+  const Eigen::Vector2d box = stats.box_max - stats.box_min;
+  box_aspects_.push_back(box.y() / std::max(1.0, box.x()));
   shapes_.push_back(q);
 }
 
@@ -160,6 +162,8 @@ ActiveShapeModel ActiveShapeModelTrainer::finish() const {
   m.pose_rotation = std::atan2(b, a);
   m.pose_translation = t / n;
 
+  m.box_aspect = 0.0;
+  for (double a : box_aspects_) m.box_aspect += a / n;
   m.ink_hit_rate = Eigen::VectorXd::Zero(l);
   for (const Eigen::VectorXd& h : ink_hits_) m.ink_hit_rate += h / n;
 
@@ -228,6 +232,9 @@ void put_active_shape_model(ArrayArchive& ar, const std::string& pre, const Acti
   pose << m.pose_scale, m.pose_rotation, m.pose_translation.x(), m.pose_translation.y();
   ar.put(pre + "pose", pose);
   ar.put(pre + "ink_hit_rate", row_of(m.ink_hit_rate));
+  MatrixXdR aspect(1, 1);
+  aspect(0, 0) = m.box_aspect;
+  ar.put(pre + "box_aspect", aspect);
   for (size_t lv = 0; lv < m.profile_mean.size(); ++lv) {
     const std::string s = std::to_string(lv);
     ar.put(pre + "profile_mean." + s, m.profile_mean[lv]);
@@ -272,6 +279,9 @@ ActiveShapeModel get_active_shape_model(const ArrayArchive& ar, const std::strin
   m.pose_rotation = pose(0, 1);
   m.pose_translation = {pose(0, 2), pose(0, 3)};
   m.ink_hit_rate = vector_of(ar.matrix(pre + "ink_hit_rate"));
+  m.box_aspect = ar.matrix(pre + "box_aspect")(0, 0);
+  if (!(m.box_aspect > 0.1 && m.box_aspect < 10))
+    throw Error("detector section: implausible ink box aspect " + std::to_string(m.box_aspect));
   const int l = static_cast<int>(m.neighbours.rows()), p = m.profile_length();
   if (m.neighbours.cols() != 2 || m.shape.mean.size() != 2 * l ||
       m.shape.components.cols() != 2 * l || m.shape.variances.size() != m.shape.components.rows() ||

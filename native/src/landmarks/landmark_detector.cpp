@@ -7,6 +7,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "asm_common.h"
 #include "facesketch/landmarks/procrustes_2d.h"
@@ -17,6 +18,7 @@ namespace {
 
 constexpr double kMaxInkFraction = 0.4;
 constexpr long kMinInkPixels = 10;
+constexpr double kRetryMargin = 0.15;
 
 /// The shape-model fit of paper-free ASM: similarity + clamped b.
 struct ShapeFit {
@@ -77,6 +79,40 @@ double profile_cost(const ActiveShapeModel& m, int level, int i, const double* g
     c += d[r] * acc;
   }
   return c;
+}
+
+LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
+                             const InkLevels& levels, const detail::CanonicalFrame& frame,
+                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt);
+
+/// The ink box, then (for a doubtful first result) boxes of the training aspect inside it:
+/// top- and bottom-aligned when the ink is taller than a face (a neck, hair), centred when it
+/// is wider, and the box shrunk to 85 % and 70 % about its centre (other ink around the face).
+std::vector<InkStatistics> candidate_boxes(const InkStatistics& ink, double aspect) {
+  std::vector<InkStatistics> out{ink};
+  const Eigen::Vector2d size = ink.box_max - ink.box_min;
+  auto with = [&](Eigen::Vector2d lo, Eigen::Vector2d hi) {
+    InkStatistics b = ink;
+    b.box_min = lo;
+    b.box_max = hi;
+    out.push_back(b);
+  };
+  if (size.y() > 1.1 * aspect * size.x()) {
+    const double h = aspect * size.x();
+    with(ink.box_min, {ink.box_max.x(), ink.box_min.y() + h});
+    with({ink.box_min.x(), ink.box_max.y() - h}, ink.box_max);
+  } else if (size.x() > 1.1 * size.y() / aspect) {
+    const double w = size.y() / aspect, cx = 0.5 * (ink.box_min.x() + ink.box_max.x());
+    with({cx - 0.5 * w, ink.box_min.y()}, {cx + 0.5 * w, ink.box_max.y()});
+  }
+  const Eigen::Vector2d c = 0.5 * (ink.box_min + ink.box_max);
+  for (double f : {0.85, 0.7}) with(c - 0.5 * f * size, c + 0.5 * f * size);
+  return out;
+}
+
+void set_ink(LandmarkDetection& r, const InkStatistics& stats) {
+  r.ink_fraction = stats.ink_fraction;
+  r.ink_box << stats.box_min.x(), stats.box_min.y(), stats.box_max.x(), stats.box_max.y();
 }
 
 }  // namespace
@@ -165,31 +201,55 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
   mean_pose.b = m.pose_scale * std::sin(m.pose_rotation);
   mean_pose.t = m.pose_translation;
 
-  detail::CanonicalFrame frame;
-  Eigen::VectorXd w0 = Eigen::VectorXd::Ones(l);
-  MatrixXdR q;
   if (initial) {
+    Eigen::VectorXd w0 = Eigen::VectorXd::Ones(l);
     for (int i = 0; i < l; ++i) w0[i] = (*observed)[i] ? 1.0 : 0.0;
     const Similarity2d s = fit_similarity_2d(mean, *initial, w0);
     // the frame in which the initial points have the mean training size and position
+    detail::CanonicalFrame frame;
     frame.scale = m.pose_scale / s.scale();
     frame.half = 0.5 * size;
     frame.centre = s.t - (m.pose_translation.array() - frame.half).matrix() / frame.scale;
     MatrixXdR init = frame.to_canonical(*initial);
     for (int i = 0; i < l; ++i)
       if (!(*observed)[i]) init.row(i).setZero();
-    q = fit_model(m, init, w0).points;
-  } else {
-    frame = detail::frame_from_ink_box(stats, o, size);
-    q = mean_pose.apply(mean);
+    LandmarkDetection r = run_search(m, sketch, levels, frame, fit_model(m, init, w0).points,
+                                     std::min(1, o.levels - 1), opt);
+    set_ink(r, stats);
+    return r;
   }
+  // From the ink box; when that result is doubtful, from boxes of the training sketches' shape
+  // inside it (a drawn neck or hair makes the ink box taller or wider than the face).
+  // An alternative box is a second guess, so its result must clear a higher bar (the threshold
+  // + kRetryMargin) to count as confident: more guesses, more chances to fit stray ink.
+  LandmarkDetection best;
+  const std::vector<InkStatistics> boxes = candidate_boxes(stats, m.box_aspect);
+  for (size_t c = 0; c < boxes.size(); ++c) {
+    const detail::CanonicalFrame frame = detail::frame_from_ink_box(boxes[c], o, size);
+    LandmarkDetection r =
+        run_search(m, sketch, levels, frame, mean_pose.apply(mean), o.levels - 1, opt);
+    if (c > 0) r.low_confidence = r.confidence < opt.low_confidence_threshold + kRetryMargin;
+    if (best.points.size() == 0 || r.confidence > best.confidence + 1e-9) best = std::move(r);
+    if (!best.low_confidence) break;
+  }
+  set_ink(best, stats);
+  return best;
+}
+
+namespace {
+
+LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
+                             const InkLevels& levels, const detail::CanonicalFrame& frame,
+                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt) {
+  const ActiveShapeModelOptions& o = m.options;
+  const int l = m.num_landmarks();
+  const int size = m.canonical_image_size();
   const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, levels, frame, o, size);
 
   LandmarkDetection r;
   const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
   const int span = k + ns;
   std::vector<double> grad(2 * span + 1), prof(p);
-  const int start = initial ? std::min(1, o.levels - 1) : o.levels - 1;
   Eigen::VectorXd ones = Eigen::VectorXd::Ones(l);
   double mahalanobis2 = 0.0;
   for (int lv = start; lv >= 0; --lv) {
@@ -255,9 +315,9 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
   r.confidence = support * plausibility;
   r.low_confidence = r.confidence < opt.low_confidence_threshold;
   r.points = frame.to_image(q);
-  r.ink_fraction = stats.ink_fraction;
-  r.ink_box << stats.box_min.x(), stats.box_min.y(), stats.box_max.x(), stats.box_max.y();
   return r;
 }
+
+}  // namespace
 
 }  // namespace facesketch

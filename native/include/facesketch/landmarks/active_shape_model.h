@@ -52,6 +52,9 @@ struct ActiveShapeModel {
   double pose_scale = 1.0;
   double pose_rotation = 0.0;
   Eigen::Vector2d pose_translation{0.0, 0.0};
+  /// Mean height / width of the training sketches' ink boxes (the alternative initialisations
+  /// of a detection whose ink box has another shape, e.g. a drawn neck, use it).
+  double box_aspect = 1.0;
   int num_training_images = 0;
 
   /// How far along the normal (level-0 pixels) ink counts as at a landmark.
@@ -91,6 +94,7 @@ class ActiveShapeModelTrainer {
   std::vector<MatrixXdR> shapes_;                 ///< canonical-frame true shapes, #L by 2
   std::vector<std::vector<MatrixXdR>> profiles_;  ///< [level][example]: #L by (2k + 1)
   std::vector<Eigen::VectorXd> ink_hits_;         ///< [example]: #L, 1 where ink is at the point
+  std::vector<double> box_aspects_;               ///< [example]: ink box height / width
 };
 
 /// Store the model in an archive under `prefix` (e.g. "asm."), with its own section version.

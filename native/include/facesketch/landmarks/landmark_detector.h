@@ -46,6 +46,11 @@ struct LandmarkDetection {
 /// gradient profile has the lowest Mahalanobis cost; the shape model is then fitted to the moved
 /// points (similarity + b, |b_i| ≤ 3√λ_i), until 90 % of the points move at most n_s/2.
 ///
+/// Without initial points, a result below the confidence threshold is retried from boxes of the
+/// training sketches' aspect inside the ink box (top- or bottom-aligned when the ink is taller
+/// than a face, e.g. a drawn neck; centred when wider; shrunk to 85 % and 70 %), and the most
+/// confident result is kept; a retried result counts as confident only 0.15 above the threshold.
+///
 /// Confidence is the share of the "inked" landmarks (those with ink within ±4 level-0 pixels
 /// along the normal in ≥ 90 % of the training sketches) that have ink there at the result,
 /// times a shape-plausibility factor: 1 when the Mahalanobis distance D² = Σ b_i²/λ_i of the
