@@ -352,7 +352,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="facesketch", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("build-model", help="build the dataset and the statistical model")
+    b = sub.add_parser("build-model",
+                       help="build the dataset, the statistical model and the landmark detector")
     b.add_argument("--data", help="open data directory (default $FACESKETCH_DATA, else ../shared/data)")
     b.add_argument("--out", help="output directory (default $FACESKETCH_MODEL, else build/model)")
     b.add_argument("--texture-size", type=int, default=0, help="dataset texture size (512)")

@@ -488,8 +488,9 @@ def run_blender_jobs(docs: Sequence[dict], work_dir: os.PathLike | str,
             if m and progress:
                 with lock:
                     done[0] += 1
-                    progress(f"sketches: {done[0]}/{total} {Path(m.group(3)).name} "
-                             f"({m.group(1)} px, {m.group(2)} s)")
+                    if done[0] % 25 == 0 or done[0] == total:  # a line every 25 renders
+                        progress(f"sketches: {done[0]}/{total} {Path(m.group(3)).name} "
+                                 f"({m.group(1)} px, {m.group(2)} s)")
 
     pumps = [threading.Thread(target=pump, args=(p, lines), daemon=True)
              for p, _, _, lines in procs]
