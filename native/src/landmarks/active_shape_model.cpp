@@ -14,10 +14,14 @@
 
 namespace facesketch {
 
-int ActiveShapeModel::canonical_image_size() const {
+int canonical_image_size(const ActiveShapeModelOptions& options) {
   const int unit = 1 << std::max(0, options.levels - 1);
   const int s = static_cast<int>(std::ceil(1.5 * options.canonical_face_size / unit)) * unit;
   return std::max(unit, s);
+}
+
+int ActiveShapeModel::canonical_image_size() const {
+  return facesketch::canonical_image_size(options);
 }
 
 MatrixXiR landmark_contour_neighbours_83() {
@@ -85,9 +89,7 @@ void ActiveShapeModelTrainer::add(const Image& sketch, const Eigen::Ref<const Ma
   const InkStatistics stats = ink_statistics(sketch, levels);
   if (stats.ink_pixels == 0)
     throw std::invalid_argument("ActiveShapeModelTrainer::add: the training sketch has no ink");
-  ActiveShapeModel sizes;
-  sizes.options = options_;
-  const int size = sizes.canonical_image_size();
+  const int size = canonical_image_size(options_);
   const detail::CanonicalFrame frame = detail::frame_from_ink_box(stats, options_, size);
   const std::vector<InkImage> pyramid =
       detail::canonical_pyramid(sketch, levels, frame, options_, size);

@@ -30,7 +30,6 @@ struct ShapeFit {
 ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eigen::VectorXd& w) {
   const int l = m.num_landmarks();
   const int k = m.shape.num_components();
-  const MatrixXdR mean = Eigen::Map<const MatrixXdR>(m.shape.mean.data(), l, 2);
   const Eigen::VectorXd sd = m.shape.variances.cwiseMax(1e-18).cwiseSqrt();
   Eigen::VectorXd wc(2 * l);
   for (int i = 0; i < l; ++i) wc[2 * i] = wc[2 * i + 1] = w[i];
@@ -57,7 +56,6 @@ ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eig
     fit.b = b;
     if (change < 1e-7) break;
   }
-  (void)mean;
   const Eigen::VectorXd xv = m.shape.mean + m.shape.components.transpose() * fit.b;
   const MatrixXdR x = Eigen::Map<const MatrixXdR>(xv.data(), l, 2);
   pose = fit_similarity_2d(x, target, w);
@@ -80,10 +78,6 @@ double profile_cost(const ActiveShapeModel& m, int level, int i, const double* g
   }
   return c;
 }
-
-LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
-                             const InkLevels& levels, const detail::CanonicalFrame& frame,
-                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt);
 
 /// The ink box, then (for a doubtful first result) boxes of the training aspect inside it:
 /// top- and bottom-aligned when the ink is taller than a face (a neck, hair), centred when it
@@ -108,6 +102,86 @@ std::vector<InkStatistics> candidate_boxes(const InkStatistics& ink, double aspe
   const Eigen::Vector2d c = 0.5 * (ink.box_min + ink.box_max);
   for (double f : {0.85, 0.7}) with(c - 0.5 * f * size, c + 0.5 * f * size);
   return out;
+}
+
+LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
+                             const InkLevels& levels, const detail::CanonicalFrame& frame,
+                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt) {
+  const ActiveShapeModelOptions& o = m.options;
+  const int l = m.num_landmarks();
+  const int size = m.canonical_image_size();
+  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, levels, frame, o, size);
+
+  LandmarkDetection r;
+  const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
+  const int span = k + ns;
+  std::vector<double> grad(2 * span + 1), prof(p);
+  Eigen::VectorXd ones = Eigen::VectorXd::Ones(l);
+  double mahalanobis2 = 0.0;
+  for (int lv = start; lv >= 0; --lv) {
+    const double f = 1.0 / (1 << lv);
+    int it = 0;
+    for (; it < opt.max_iterations_per_level; ++it) {
+      const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
+      MatrixXdR target = q;
+      int close = 0;
+      for (int i = 0; i < l; ++i) {
+        const Eigen::Vector2d n = normals.row(i).transpose();
+        detail::sample_gradients(pyramid[lv], q.row(i).transpose() * f, n, span, grad.data());
+        double best = std::numeric_limits<double>::infinity();
+        int best_j = 0;
+        for (int j = -ns; j <= ns; ++j) {
+          std::copy(grad.begin() + (j + ns), grad.begin() + (j + ns) + p, prof.begin());
+          detail::normalise_profile(prof.data(), p);
+          const double c = profile_cost(m, lv, i, prof.data()) + 1e-9 * std::abs(j);
+          if (c < best) {
+            best = c;
+            best_j = j;
+          }
+        }
+        target.row(i) += (best_j / f) * n.transpose();
+        if (2 * std::abs(best_j) <= ns) ++close;
+      }
+      const ShapeFit fit = fit_model(m, target, ones);
+      q = fit.points;
+      mahalanobis2 = fit.mahalanobis2;
+      r.shape_coefficients = fit.b;
+      if (close >= opt.converged_fraction * l) {
+        ++it;
+        break;
+      }
+    }
+    r.iterations.push_back(it);
+  }
+
+  // confidence: ink at the final "inked" landmarks, and shape plausibility
+  const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
+  const float peak = detail::peak_ink(pyramid[0]);
+  r.point_cost.resize(l);
+  r.ink_support = Eigen::VectorXd::Constant(l, -1.0);
+  int inked = 0, supported = 0;
+  for (int i = 0; i < l; ++i) {
+    const Eigen::Vector2d qi = q.row(i).transpose(), ni = normals.row(i).transpose();
+    detail::sample_gradients(pyramid[0], qi, ni, k, prof.data());
+    detail::normalise_profile(prof.data(), p);
+    r.point_cost[i] = profile_cost(m, 0, i, prof.data()) / m.profile_cost_p90[0][i];
+    if (m.ink_hit_rate[i] >= 0.9) {
+      ++inked;
+      const bool near = detail::ink_near(pyramid[0], peak, qi, ni, ActiveShapeModel::kInkReach);
+      r.ink_support[i] = near ? 1.0 : 0.0;
+      if (near) ++supported;
+    }
+  }
+  const double support = inked ? static_cast<double>(supported) / inked : 0.0;
+  // a shape from the model's Gaussian has D² ~ χ²(K): mean K, sd √(2K); the searched points
+  // carry their own noise into every (also the smallest) component, so allow twice K + 4 sd
+  const double kdim = m.shape.num_components();
+  const double d2_max = 2.0 * (kdim + 4.0 * std::sqrt(2.0 * kdim));
+  const double plausibility = mahalanobis2 <= d2_max ? 1.0 : d2_max / mahalanobis2;
+  r.confidence = support * plausibility;
+  r.low_confidence = r.confidence < opt.low_confidence_threshold;
+  r.points = frame.to_image(q);
+  return r;
 }
 
 void set_ink(LandmarkDetection& r, const InkStatistics& stats) {
@@ -235,89 +309,5 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
   set_ink(best, stats);
   return best;
 }
-
-namespace {
-
-LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
-                             const InkLevels& levels, const detail::CanonicalFrame& frame,
-                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt) {
-  const ActiveShapeModelOptions& o = m.options;
-  const int l = m.num_landmarks();
-  const int size = m.canonical_image_size();
-  const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, levels, frame, o, size);
-
-  LandmarkDetection r;
-  const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
-  const int span = k + ns;
-  std::vector<double> grad(2 * span + 1), prof(p);
-  Eigen::VectorXd ones = Eigen::VectorXd::Ones(l);
-  double mahalanobis2 = 0.0;
-  for (int lv = start; lv >= 0; --lv) {
-    const double f = 1.0 / (1 << lv);
-    int it = 0;
-    for (; it < opt.max_iterations_per_level; ++it) {
-      const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
-      MatrixXdR target = q;
-      int close = 0;
-      for (int i = 0; i < l; ++i) {
-        const Eigen::Vector2d n = normals.row(i).transpose();
-        detail::sample_gradients(pyramid[lv], q.row(i).transpose() * f, n, span, grad.data());
-        double best = std::numeric_limits<double>::infinity();
-        int best_j = 0;
-        for (int j = -ns; j <= ns; ++j) {
-          std::copy(grad.begin() + (j + ns), grad.begin() + (j + ns) + p, prof.begin());
-          detail::normalise_profile(prof.data(), p);
-          const double c = profile_cost(m, lv, i, prof.data()) + 1e-9 * std::abs(j);
-          if (c < best) {
-            best = c;
-            best_j = j;
-          }
-        }
-        target.row(i) += (best_j / f) * n.transpose();
-        if (2 * std::abs(best_j) <= ns) ++close;
-      }
-      const ShapeFit fit = fit_model(m, target, ones);
-      q = fit.points;
-      mahalanobis2 = fit.mahalanobis2;
-      r.shape_coefficients = fit.b;
-      if (close >= opt.converged_fraction * l) {
-        ++it;
-        break;
-      }
-    }
-    r.iterations.push_back(it);
-  }
-
-  // confidence: ink at the final "inked" landmarks, and shape plausibility
-  const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
-  const float peak = detail::peak_ink(pyramid[0]);
-  r.point_cost.resize(l);
-  r.ink_support = Eigen::VectorXd::Constant(l, -1.0);
-  int inked = 0, supported = 0;
-  for (int i = 0; i < l; ++i) {
-    const Eigen::Vector2d qi = q.row(i).transpose(), ni = normals.row(i).transpose();
-    detail::sample_gradients(pyramid[0], qi, ni, k, prof.data());
-    detail::normalise_profile(prof.data(), p);
-    r.point_cost[i] = profile_cost(m, 0, i, prof.data()) / m.profile_cost_p90[0][i];
-    if (m.ink_hit_rate[i] >= 0.9) {
-      ++inked;
-      const bool near = detail::ink_near(pyramid[0], peak, qi, ni, ActiveShapeModel::kInkReach);
-      r.ink_support[i] = near ? 1.0 : 0.0;
-      if (near) ++supported;
-    }
-  }
-  const double support = inked ? static_cast<double>(supported) / inked : 0.0;
-  // a shape from the model's Gaussian has D² ~ χ²(K): mean K, sd √(2K); the searched points
-  // carry their own noise into every (also the smallest) component, so allow twice K + 4 sd
-  const double kdim = m.shape.num_components();
-  const double d2_max = 2.0 * (kdim + 4.0 * std::sqrt(2.0 * kdim));
-  const double plausibility = mahalanobis2 <= d2_max ? 1.0 : d2_max / mahalanobis2;
-  r.confidence = support * plausibility;
-  r.low_confidence = r.confidence < opt.low_confidence_threshold;
-  r.points = frame.to_image(q);
-  return r;
-}
-
-}  // namespace
 
 }  // namespace facesketch

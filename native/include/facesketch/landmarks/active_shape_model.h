@@ -62,10 +62,14 @@ struct ActiveShapeModel {
 
   int num_landmarks() const { return static_cast<int>(neighbours.rows()); }
   int profile_length() const { return 2 * options.profile_half_length + 1; }
-  /// Side of the square level-0 canonical image.
+  /// Side of the square level-0 canonical image (see canonical_image_size(options)).
   int canonical_image_size() const;
   bool empty() const { return num_training_images == 0; }
 };
+
+/// Side of the square level-0 canonical image for these options: 1.5 × the canonical face size,
+/// rounded up to a multiple of 2^(levels − 1) so every level halves exactly.
+int canonical_image_size(const ActiveShapeModelOptions& options);
 
 /// Contour neighbours of the 83 landmarks (landmarks83.json order): closed loops for the eyes,
 /// brows and both lip contours, open chains for the nose side points and the face outline, the
