@@ -47,14 +47,6 @@ def feature_loops(ids: list[int]) -> list[dict]:
     return loops
 
 
-def landmark_text(doc: dict) -> str:
-    """The landmark file with one point per line."""
-    head = {k: v for k, v in doc.items() if k != "points"}
-    text = json.dumps(head, indent=1)[:-2]
-    pts = ",\n  ".join(json.dumps(p) for p in doc["points"])
-    return f'{text},\n "points": [\n  {pts}\n ]\n}}\n'
-
-
 def pinhole(v: np.ndarray) -> np.ndarray:
     """Independent reference: camera at (0, 0, D) in the model frame looking along -Z."""
     c = SIZE / 2.0
@@ -69,7 +61,7 @@ def main() -> int:
     ap.add_argument("--out", default=str(REPO / "data" / "example"))
     a = ap.parse_args()
 
-    from facesketch.core import native
+    from facesketch.core import landmark_file, native
     from facesketch.core.obj import write_obj
 
     model_dir = Path(a.model)
@@ -133,7 +125,7 @@ def main() -> int:
                   file=sys.stderr)
             return 1
         shutil.copyfile(png, out / "sketch.png")
-        (out / "sketch_landmarks.json").write_text(landmark_text(doc))
+        (out / "sketch_landmarks.json").write_text(landmark_file.dumps(doc))
     print(f"make_example: subject {subj['subject_id']} ({subj['gender']}, {subj['ethnicity']}, "
           f"{subj['age_years']:.0f} y), focal {FOCAL_PX:.2f} px")
     print(f"make_example: wrote {out / 'sketch.png'} ({(out / 'sketch.png').stat().st_size} bytes)"

@@ -331,13 +331,15 @@ def image_from_array(name, img):
     return im
 
 
-def image_to_array(im) -> np.ndarray:
+def image_to_array(im, rgb=True) -> np.ndarray:
+    """The pixels Blender holds (packed or loaded), top row first; H x W x 3, or every channel
+    with ``rgb=False``."""
     w, h = im.size
-    if w == 0 or h == 0:
+    if w == 0 or h == 0 or len(im.pixels) != w * h * im.channels:
         raise FaceSketchError(f"image '{im.name}' has no pixels (missing file?)")
     flat = np.empty(w * h * im.channels, np.float32)
     im.pixels.foreach_get(flat)
-    return bl.blender_pixels_to_image(flat, w, h, im.channels)
+    return bl.blender_pixels_to_image(flat, w, h, im.channels, rgb=rgb)
 
 
 def textured_material(name, image):
@@ -647,14 +649,7 @@ class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
             rec = reconstructor(context, progress)
             progress(0.6, "detecting the landmarks")
             # the pixels Blender shows (packed or not, whatever the file on disk holds now)
-            ch = int(image.channels)
-            if len(image.pixels) != plane.width * plane.height * ch:
-                raise FaceSketchError(f"{image.filepath or image.name}: the sketch's pixels are "
-                                      "not available (file missing and not packed): import it "
-                                      "again")
-            flat = np.empty(plane.width * plane.height * ch, np.float32)
-            image.pixels.foreach_get(flat)
-            pixels = bl.blender_pixels_for_detection(flat, plane.width, plane.height, ch)
+            pixels = image_to_array(image, rgb=False)
             try:
                 det = _session.get().detector(rec)
                 doc = det.detect_pixels(pixels, bpy.path.basename(image.filepath) or image.name,

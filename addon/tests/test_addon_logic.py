@@ -221,6 +221,8 @@ def test_image_pixels_round_trip():
     assert flat.size == 4 * 6 * 4
     assert np.allclose(flat.reshape(4, 6, 4)[0, :, :3], img[-1])  # bottom row first
     assert np.allclose(bl.blender_pixels_to_image(flat, 6, 4), img)
+    every = bl.blender_pixels_to_image(flat, 6, 4, rgb=False)  # alpha kept for detection
+    assert every.shape == (4, 6, 4) and np.allclose(every[..., :3], img)
     grey = bl.image_to_blender_pixels(img[..., :1])
     assert np.allclose(grey.reshape(4, 6, 4)[..., 1], grey.reshape(4, 6, 4)[..., 0])
 

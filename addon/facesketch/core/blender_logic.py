@@ -437,19 +437,16 @@ def image_to_blender_pixels(img) -> np.ndarray:
     return np.ascontiguousarray(rgba[::-1]).ravel()
 
 
-def blender_pixels_to_image(flat, width: int, height: int, channels: int = 4) -> np.ndarray:
-    """Image.pixels (flat, bottom row first) -> H x W x 3 float32, top row first."""
+def blender_pixels_to_image(flat, width: int, height: int, channels: int = 4,
+                            rgb: bool = True) -> np.ndarray:
+    """Image.pixels (flat, bottom row first) -> H x W x 3 float32, top row first; with
+    ``rgb=False`` every channel is kept (H x W x C: the detector composites alpha over white)."""
     a = np.asarray(flat, np.float32).reshape(height, width, channels)[::-1]
+    if not rgb:
+        return np.ascontiguousarray(a)
     if channels < 3:
         a = np.repeat(a[..., :1], 3, axis=2)
     return np.ascontiguousarray(a[..., :3])
-
-
-def blender_pixels_for_detection(flat, width: int, height: int, channels: int) -> np.ndarray:
-    """Image.pixels (flat, bottom row first) -> H x W x C float32, top row first, every channel
-    kept (the detector composites an alpha channel over white paper)."""
-    a = np.asarray(flat, np.float32).reshape(height, width, channels)[::-1]
-    return np.ascontiguousarray(a)
 
 
 # ---- paths

@@ -121,6 +121,10 @@ def cmd_build_model(args) -> int:
     return 0
 
 
+#: Training renders per subject (each with its own style).
+DETECTOR_VARIANTS = 2
+
+
 def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progress=print) -> bool:
     """Render the training sketches (Blender, cached) and store the trained landmark detector in
     the model file. Without Blender the model stays detector-less (a warning; detect refuses)."""
@@ -149,10 +153,6 @@ def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progres
     return True
 
 
-#: Training renders per subject (each with its own style).
-DETECTOR_VARIANTS = 2
-
-
 def cmd_detect(args) -> int:
     from . import detect
 
@@ -162,9 +162,7 @@ def cmd_detect(args) -> int:
         raise CliError(f"{out}: is a directory; --out names the landmark file to write")
     try:
         det = detect.Detector(args.model)
-    except FileNotFoundError as exc:
-        raise CliError(str(exc)) from exc
-    except detect.DetectorMissing as exc:
+    except (FileNotFoundError, detect.DetectorMissing) as exc:
         raise CliError(str(exc)) from exc
     doc = detect.detect_file(image, out, initial=args.initial, detector=det)
     d = doc["detection"]

@@ -108,8 +108,11 @@ class Detector:
         self.num_landmarks = int(m.detector.num_landmarks)
 
     def detect(self, image_path: os.PathLike | str, initial: np.ndarray | None = None,
-               observed: np.ndarray | None = None) -> dict:
-        """Landmark document for the sketch at ``image_path`` (raises ValueError on bad input)."""
+               observed: np.ndarray | None = None,
+               initial_size: tuple[int, int] | None = None, initial_source: str = "") -> dict:
+        """Landmark document for the sketch at ``image_path`` (raises ValueError on bad input).
+        ``initial_size`` (width, height): the image the initial points were placed on, which
+        must be this one's size (``initial_source`` names them in the error)."""
         path = Path(image_path)
         if path.is_dir():
             raise ValueError(f"{path}: is a directory, not an image file")
@@ -121,6 +124,10 @@ class Detector:
         try:
             w, h, _ = self.fs.read_image_size(str(path))  # the header only: refuse before decoding
             check_size(w, h, str(path))
+            if initial_size is not None and tuple(initial_size) != (w, h):
+                raise ValueError(f"{initial_source}: the initial landmarks are for a "
+                                 f"{initial_size[0]}x{initial_size[1]} image, {path.name} is "
+                                 f"{w}x{h}")
             img = self.fs.read_image(str(path))
         except RuntimeError as exc:  # facesketch Error: missing, not an image, undecodable
             raise ValueError(str(exc)) from None
@@ -179,10 +186,7 @@ def write(doc: dict, out: os.PathLike | str) -> Path:
     """Write a detection document atomically (one point per line); ``image.path`` is made
     relative to the output file when possible."""
     out = Path(out)
-    head = {k: v for k, v in doc.items() if k != "points"}
-    text = json.dumps(head, indent=1)[:-2]
-    pts = ",\n  ".join(json.dumps(p) for p in doc["points"])
-    _lf.write_text_file(out, f'{text},\n "points": [\n  {pts}\n ]\n}}\n')
+    _lf.write_text_file(out, _lf.dumps(doc))
     return out
 
 
@@ -200,18 +204,11 @@ def detect_file(image: os.PathLike | str, out: os.PathLike | str | None = None,
     """Detect in ``image``; with ``initial`` (a landmark file) start from its points; with
     ``out`` write the landmark file there."""
     det = detector or Detector(model)
-    init = obs = None
-    if initial is not None:
+    if initial is None:
+        doc = det.detect(image)
+    else:
         lf = _lf.read(initial)
-        init, obs = lf.points, lf.observed
-        try:
-            w, h, _ = det.fs.read_image_size(str(image))
-        except RuntimeError as exc:
-            raise ValueError(str(exc)) from None
-        if (lf.width, lf.height) != (w, h):
-            raise ValueError(f"{initial}: the initial landmarks are for a {lf.width}x{lf.height} "
-                             f"image, {Path(image).name} is {w}x{h}")
-    doc = det.detect(image, init, obs)
+        doc = det.detect(image, lf.points, lf.observed, (lf.width, lf.height), str(initial))
     if out is not None:
         doc["image"]["path"] = relative_image_path(Path(image), Path(out))
         write(doc, out)

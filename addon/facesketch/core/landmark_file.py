@@ -213,6 +213,14 @@ def read(path: os.PathLike | str) -> LandmarkFile:
     return lf
 
 
+def dumps(doc: dict) -> str:
+    """A landmark document as JSON text with one point per line (readable, diff-friendly)."""
+    head = {k: v for k, v in doc.items() if k != "points"}
+    text = json.dumps(head, indent=1)[:-2]
+    pts = ",\n  ".join(json.dumps(p) for p in doc["points"])
+    return f'{text},\n "points": [\n  {pts}\n ]\n}}\n'
+
+
 def write_text_file(path: os.PathLike | str, text: str) -> None:
     """Write a text file atomically (a temporary beside it, then renamed), creating missing
     folders. A symbolic link is followed (its target is written) and a device or pipe such as
