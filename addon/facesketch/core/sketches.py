@@ -555,9 +555,7 @@ def load_split(model_dir: os.PathLike | str | None, split: str):
 
 
 def _write_manifest(path: Path, doc: dict) -> None:
-    tmp = path.with_name(f".tmp-{path.name}")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    _lf.write_text_file(path, json.dumps(doc, indent=1) + "\n")
 
 
 def render_sketch_set(model_dir: os.PathLike | str | None, split: str,
