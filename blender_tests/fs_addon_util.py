@@ -1,22 +1,56 @@
-"""Shared helpers of the add-on scenarios (not a test itself: CTest registers test_*.py only).
+"""Shared helpers of the Blender scenarios (not a test itself: CTest registers test_*.py only).
 
-``install_addon()`` builds the add-on zip with ``tools/facesketch package-addon`` into a temp
-folder, installs it with bpy.ops.preferences.addon_install into a private script directory
-(preferences > file paths > scripts, so parallel tests never share one), enables it and checks
-that the installed copy, not the checkout on PYTHONPATH, is the one in use.
+Scenarios run through run_scenario.py, in a temp folder holding the extension zip and copies of
+their inputs, with Blender's user folders in that temp folder. ``install_extension()`` installs
+the zip with Blender's own extension installer into the "user_default" repository, enables it,
+and from then on fails the scenario if anything under the checkout is opened (a Python audit
+hook) or imported. ``REPO`` here is the copy of the inputs (same layout as the checkout's
+``data/``), never the checkout.
 """
 
 import os
-import subprocess
 import sys
-import tempfile
+import types
 from pathlib import Path
 
 import bpy
 
-REPO = Path(__file__).resolve().parent.parent
+# Outside run_scenario.py (test_render_sketches.py tests the checkout's renderer) these fall
+# back to the checkout, and nothing is forbidden.
+REPO = Path(os.environ.get("FACESKETCH_TEST_INPUTS", Path(__file__).resolve().parent.parent))
 EXAMPLE = REPO / "data" / "example"
-PY = os.environ.get("FACESKETCH_PYTHON", "/usr/bin/python3.11")
+ZIP = Path(os.environ.get("FACESKETCH_TEST_ZIP", "facesketch-extension.zip"))
+FORBIDDEN = (os.path.realpath(os.environ["FACESKETCH_FORBIDDEN_ROOT"]) + os.sep
+             if os.environ.get("FACESKETCH_FORBIDDEN_ROOT") else None)
+REPOSITORY = "user_default"
+MODULE = f"bl_ext.{REPOSITORY}.facesketch"
+_touched: list[str] = []
+
+
+def _audit(event, args):
+    if event in ("open", "os.listdir", "os.scandir", "import") and args:
+        p = args[0]
+        if isinstance(p, (str, bytes, os.PathLike)):
+            try:
+                rp = os.path.realpath(os.fsdecode(p))
+            except (TypeError, ValueError):
+                return
+            if FORBIDDEN and rp.startswith(FORBIDDEN) and len(_touched) < 20:
+                _touched.append(f"{event} {rp}")
+
+
+def forbid_checkout():
+    """From now on, record every file opened or listed under the checkout."""
+    sys.addaudithook(_audit)
+
+
+def checkout_use() -> list[str]:
+    """What was read from the checkout: audited opens, and modules imported from there."""
+    if not FORBIDDEN:
+        return []
+    mods = [f"module {m.__name__} from {f}" for m in list(sys.modules.values())
+            if (f := getattr(m, "__file__", None)) and os.path.realpath(f).startswith(FORBIDDEN)]
+    return _touched + mods
 
 
 class Checks:
@@ -34,53 +68,56 @@ class Checks:
         return self.check(a == b, f"{what}: {a!r} != {b!r}")
 
     def finish(self):
+        used = checkout_use()
+        if used:
+            self.errors.append("read from the checkout: " + "; ".join(used[:5]))
         if self.errors:
             print(f"FAIL: {self.name}: {len(self.errors)} check(s) failed: " + "; ".join(self.errors))
             sys.stdout.flush()
-            sys.exit(1)
-        print(f"ok: {self.name}")
+            os._exit(1)
+        print(f"ok: {self.name}", flush=True)
+        # The audit hook stays installed until the interpreter is torn down, and bpy's teardown
+        # calling into it crashes (SIGSEGV): end the process here, as the result is known.
+        sys.stderr.flush()
+        os._exit(0)
 
 
-def build_zip(tmp):
-    out = Path(tmp) / "facesketch_addon.zip"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO / "addon")
-    r = subprocess.run([PY, "-m", "facesketch.core.cli", "package-addon", "--out", str(out)],
-                       env=env, capture_output=True, text=True)
-    if r.returncode != 0:
-        print(f"FAIL: package-addon: {r.stderr.strip()}")
-        sys.exit(1)
-    print(r.stdout.strip())
-    return out
-
-
-def install_addon(texture_size=256):
-    tmp = tempfile.mkdtemp(prefix="facesketch-blender-")
-    zip_path = build_zip(tmp)
-    scripts = Path(tmp) / "scripts"
-    (scripts / "addons").mkdir(parents=True)
-    bpy.context.preferences.filepaths.script_directory = str(scripts)
-    bpy.utils.refresh_script_paths()
-    # The checkout's add-on folder is on PYTHONPATH under CTest: hide it so the zip is tested.
-    addon_src = str(REPO / "addon")
-    sys.path[:] = [p for p in sys.path if os.path.realpath(p) != os.path.realpath(addon_src)]
-    for m in [m for m in sys.modules if m == "facesketch" or m.startswith("facesketch.")]:
-        del sys.modules[m]
-    r = bpy.ops.preferences.addon_install(filepath=str(zip_path), target='PREFS', overwrite=True)
+def install_extension(texture_size=256, enable=True):
+    """Install the zip as an extension (Blender's installer), enable it; returns (tmp, fs): fs
+    has ``core`` (the facesketch runtime), ``operators``, ``handlers``, ``package`` (the glue)."""
+    forbid_checkout()
+    r = bpy.ops.extensions.package_install_files(filepath=str(ZIP), repo=REPOSITORY,
+                                                 enable_on_install=enable)
     if r != {'FINISHED'}:
-        print(f"FAIL: addon_install returned {r}")
+        print(f"FAIL: package_install_files returned {r}")
         sys.exit(1)
-    r = bpy.ops.preferences.addon_enable(module="facesketch")
-    import facesketch
+    if not enable:
+        return Path(os.environ["FACESKETCH_TEST_TMP"]), None
+    if MODULE not in bpy.context.preferences.addons or not hasattr(bpy.ops, "facesketch"):
+        print(f"FAIL: {MODULE} is not enabled after install")
+        sys.exit(1)
+    import importlib
 
-    if r != {'FINISHED'} or not hasattr(bpy.ops, "facesketch") or \
-            not Path(facesketch.__file__).resolve().is_relative_to(scripts.resolve()):
-        print(f"FAIL: addon_enable returned {r}; facesketch from {getattr(facesketch, '__file__', None)}")
-        sys.exit(1)
-    prefs = bpy.context.preferences.addons["facesketch"].preferences
+    glue = importlib.import_module(MODULE)
+    import facesketch.core
+
+    ext_root = Path(os.environ["BLENDER_USER_EXTENSIONS"]).resolve()
+    for what, f in (("glue", glue.__file__), ("runtime", facesketch.__file__)):
+        if not Path(f).resolve().is_relative_to(ext_root):
+            print(f"FAIL: the {what} was imported from {f}, not from the installed extension")
+            sys.exit(1)
+    prefs = bpy.context.preferences.addons[MODULE].preferences
     prefs.texture_size = texture_size
-    print(f"add-on installed from {zip_path} into {scripts}")
-    return Path(tmp), facesketch
+    fs = types.SimpleNamespace(core=facesketch.core, package=glue,
+                               operators=importlib.import_module(f"{MODULE}.operators"),
+                               handlers=importlib.import_module(f"{MODULE}.handlers"))
+    print(f"extension installed from {ZIP} (Blender {bpy.app.version_string}, "
+          f"Python {sys.version.split()[0]})")
+    return Path(os.environ["FACESKETCH_TEST_TMP"]), fs
+
+
+#: The scenarios written for the add-on zip use this name.
+install_addon = install_extension
 
 
 def counts():

@@ -7,7 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
-from fs_addon_util import EXAMPLE, Checks, counts, install_addon  # noqa: E402
+from fs_addon_util import EXAMPLE, MODULE, Checks, counts, install_addon  # noqa: E402
 
 c = Checks("addon errors")
 tmp, facesketch = install_addon()
@@ -89,10 +89,10 @@ expect_error("make_cartoon(wrong topology mesh)", lambda: ops.make_cartoon(), ["
 bpy.context.scene.facesketch.cartoon_object = None
 
 # a model path pointing nowhere (the session cache must not hide it)
-prefs = bpy.context.preferences.addons["facesketch"].preferences
+prefs = bpy.context.preferences.addons[MODULE].preferences
 prefs.model_path = str(tmp / "no_model_here")
-expect_error("reconstruct(missing model)", lambda: ops.reconstruct(), ["model", "build-model"])
-expect_error("new_cs_face(missing model)", lambda: ops.new_cs_face(), ["build-model"])
+expect_error("reconstruct(missing model)", lambda: ops.reconstruct(), ["model bundle", "no_model_here"])
+expect_error("new_cs_face(missing model)", lambda: ops.new_cs_face(), ["model bundle"])
 prefs.model_path = ""
 c.equal(ops.reconstruct(), {'FINISHED'}, "reconstruct with the model back")
 c.check(bpy.data.objects.get("FaceSketch Face") is not None, "no face after the final reconstruct")

@@ -1,17 +1,21 @@
+# facesketch_core: every algorithm, numpy-free and file-format-free apart from the model archive
+# (Eigen only). facesketch_imageio: image files through OpenImageIO, for the CLI and model building.
 file(GLOB_RECURSE FACESKETCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+list(FILTER FACESKETCH_SOURCES EXCLUDE REGEX "/src/io/image_io\\.cpp$")
 add_library(facesketch_core STATIC ${FACESKETCH_SOURCES})
 target_include_directories(facesketch_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(facesketch_core PUBLIC Eigen3::Eigen OpenMeshCore OpenImageIO::OpenImageIO)
+target_link_libraries(facesketch_core PUBLIC Eigen3::Eigen)
 target_compile_options(facesketch_core PRIVATE -Wall -Wextra -Wpedantic)
 target_compile_definitions(facesketch_core PUBLIC EIGEN_MPL2_ONLY)
 
+if(FACESKETCH_WITH_IMAGEIO)
+  add_library(facesketch_imageio STATIC ${CMAKE_CURRENT_SOURCE_DIR}/src/io/image_io.cpp)
+  target_link_libraries(facesketch_imageio PUBLIC facesketch_core OpenImageIO::OpenImageIO)
+  target_compile_options(facesketch_imageio PRIVATE -Wall -Wextra -Wpedantic)
+endif()
+
 if(FACESKETCH_BUILD_PYTHON)
-  find_package(pybind11 CONFIG REQUIRED)
-  file(GLOB FACESKETCH_BINDINGS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/*.cpp)
-  pybind11_add_module(_facesketch NO_EXTRAS ${FACESKETCH_BINDINGS})
-  target_link_libraries(_facesketch PRIVATE facesketch_core)
-  target_compile_options(_facesketch PRIVATE -Wall -Wextra)
-  set_target_properties(_facesketch PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/python/FaceSketchPython.cmake)
 endif()
 
 if(FACESKETCH_BUILD_TESTS)

@@ -19,6 +19,8 @@ repo="$(dirname "$here")"
 cd "$repo"
 
 blender="${BLENDER:-/usr/bin/blender}"
+# Debian's Blender takes its Python home from the first python3 on PATH: put its own first.
+export PATH="$(dirname "$(readlink -f "$blender" 2>/dev/null || echo "$blender")"):$PATH"
 out="${FACESKETCH_DEMO_OUT:-build/demo}"
 samples="${FACESKETCH_DEMO_SAMPLES:-16}"
 example="data/example"

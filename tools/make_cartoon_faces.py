@@ -22,11 +22,12 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-if str(REPO / "addon") not in sys.path:
-    sys.path.insert(0, str(REPO / "addon"))
+if str(REPO / "build" / "python") not in sys.path:
+    sys.path.insert(0, str(REPO / "build" / "python"))
 
 import numpy as np  # noqa: E402
 
+from facesketch.core import images  # noqa: E402
 from facesketch.core import landmarks83  # noqa: E402
 from facesketch.core import native as native_mod  # noqa: E402
 from facesketch.core import obj  # noqa: E402
@@ -641,7 +642,7 @@ def build(t, entries, fs, out: Path, names=FACES):
         obj.write_obj(d / "face.obj", V, t.triangles, t.uv, mtl_name="face.mtl",
                       material=f"facesketch_cartoon_{name}")
         obj.write_mtl(d / "face.mtl", "texture.png", material=f"facesketch_cartoon_{name}")
-        fs.write_image(tex, str(d / "texture.png"))
+        images.write_image(tex, d / "texture.png", level=9)
         results.append((name, V, tex, st))
     return results
 

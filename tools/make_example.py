@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "addon"))
+sys.path.insert(0, str(REPO / "build" / "python"))
 
 SIZE = 1024
 DISTANCE_MM = 650.0

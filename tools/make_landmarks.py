@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "addon"))
+sys.path.insert(0, str(REPO / "build" / "python"))
 
 import numpy as np  # noqa: E402
 

@@ -8,8 +8,11 @@ import pytest
 
 ADDON = Path(__file__).resolve().parent.parent
 REPO = ADDON.parent
-if str(ADDON) not in sys.path:
-    sys.path.insert(0, str(ADDON))
+# The built package (build/python/facesketch: the sources plus the compiled modules), as CMake
+# sets PYTHONPATH for CTest; running pytest by hand from the checkout finds it too.
+BUILT = Path(os.environ.get("FACESKETCH_BUILD_DIR", REPO / "build")) / "python"
+if str(BUILT) not in sys.path:
+    sys.path.insert(0, str(BUILT))
 
 
 def _require(what: str):
@@ -44,7 +47,7 @@ def model_dir(native):
     from facesketch.core.paths import model_dir as _md
 
     d = _md()
-    if not (d / "model.fsm").is_file():
+    if not (d / "model.fsm").is_file() or not (d / "bundle" / "bundle.json").is_file():
         _require(f"model not built at {d} (run tools/facesketch build-model)")
     return d
 

@@ -1,7 +1,6 @@
 """The add-on's bpy-free logic (facesketch.core.blender_logic, session, package)."""
 
 import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -230,14 +229,17 @@ def test_image_pixels_round_trip():
 # ---- paths, model, throttle
 def test_resolve_model_dir(tmp_path, monkeypatch):
     monkeypatch.delenv("FACESKETCH_MODEL", raising=False)
-    assert bl.resolve_model_dir("/x/model", tmp_path, tmp_path / "repo") == bl.Path("/x/model")
-    assert bl.resolve_model_dir("", tmp_path, tmp_path / "repo") == tmp_path / "repo" / "build" / "model"
-    (tmp_path / "data").mkdir()
-    (tmp_path / "data" / "build_info.json").write_text(json.dumps({"model_dir": "/recorded"}))
-    assert bl.resolve_model_dir("  ", tmp_path, tmp_path / "repo") == bl.Path("/recorded")
+    ext = tmp_path / "ext"
+    ext.mkdir()
+    assert bl.resolve_model_dir("/x/model", ext) == bl.Path("/x/model")
+    # No bundle in the extension, no environment: the extension's own (for the error message).
+    assert bl.resolve_model_dir("", ext) == ext / "model"
     monkeypatch.setenv("FACESKETCH_MODEL", "/env")
-    assert bl.resolve_model_dir("", tmp_path, tmp_path / "repo") == bl.Path("/env")
-    with pytest.raises(FileNotFoundError, match="build-model"):
+    assert bl.resolve_model_dir("  ", ext) == bl.Path("/env")
+    # The bundle inside the installed extension wins over the environment.
+    (ext / "model").mkdir()
+    assert bl.resolve_model_dir("", ext) == ext / "model"
+    with pytest.raises(ValueError, match="nowhere: model bundle not found.*reinstall"):
         bl.check_model_dir(tmp_path / "nowhere")
 
 
@@ -276,27 +278,6 @@ def test_session_caches_the_model(model_dir):
 
     out = s.solve(rec, lf, Settings())
     assert out.vertices.shape == (2041, 3) and s.last_solve is out
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ValueError, match="not found"):
         s.reconstructor(model_dir / "missing")
     session.reset()
-
-
-def test_package_addon_zip(tmp_path, native):
-    from facesketch.core import cli
-
-    out = tmp_path / "fs.zip"
-    assert cli.main(["package-addon", "--out", str(out)]) == 0
-    names = zipfile.ZipFile(out).namelist()
-    for n in ("facesketch/__init__.py", "facesketch/operators.py", "facesketch/panels.py",
-              "facesketch/properties.py", "facesketch/preferences.py", "facesketch/handlers.py",
-              "facesketch/core/blender_logic.py", "facesketch/core/reconstruct.py",
-              "facesketch/data/landmarks83.json", "facesketch/data/template.json",
-              "facesketch/data/cartoon/toon/face.obj", "facesketch/data/cartoon/toon/texture.png",
-              "facesketch/data/build_info.json", "facesketch/blender_manifest.toml"):
-        assert n in names, n
-    assert any(n.startswith("facesketch/_facesketch") and n.endswith(".so") for n in names)
-    assert all(n.startswith("facesketch/") for n in names)
-    manifest = zipfile.ZipFile(out).read("facesketch/blender_manifest.toml").decode()
-    assert 'id = "facesketch"' in manifest and 'blender_version_min = "4.2.0"' in manifest
-    assert cli.main(["package-addon", "--out", str(tmp_path / "x.zip"), "--native-dir",
-                     str(tmp_path)]) in (0, 2)

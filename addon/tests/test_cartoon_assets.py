@@ -1,5 +1,6 @@
 """The bundled CS-faces in data/cartoon (made by tools/make_cartoon_faces.py)."""
 
+from facesketch.core import images  # noqa: E402
 import colorsys
 import importlib.util
 import sys
@@ -66,7 +67,7 @@ def test_topology_uv_orientation_symmetry_size(name, template):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_textures(name, native):
-    img = np.asarray(native.read_image(str(CARTOON / name / "texture.png")))
+    img = np.asarray(images.read_image(str(CARTOON / name / "texture.png")))
     assert img.shape[:2] == (512, 512) and img.shape[2] >= 3
     mean = img[..., :3].reshape(-1, 3).mean(axis=0)
     hue, sat, _ = colorsys.rgb_to_hsv(*mean)
@@ -80,8 +81,8 @@ def test_textures(name, native):
 
 
 def test_textures_differ(native):
-    a = np.asarray(native.read_image(str(CARTOON / "toon" / "texture.png")))
-    b = np.asarray(native.read_image(str(CARTOON / "goblin" / "texture.png")))
+    a = np.asarray(images.read_image(str(CARTOON / "toon" / "texture.png")))
+    b = np.asarray(images.read_image(str(CARTOON / "goblin" / "texture.png")))
     assert np.abs(a - b).mean() > 0.1
 
 

@@ -1,6 +1,7 @@
 """Landmark detection (ASM): accuracy on committed held-out sketches, the ``detect`` command
 line (INTERFACE.md), bad input, initial points, and the detector's place in the model file."""
 
+from facesketch.core import images  # noqa: E402
 import json
 import subprocess
 from pathlib import Path
@@ -123,7 +124,7 @@ def test_cli_detect_with_initial_file(tmp_path, detector):
 
 
 def _write(native, path: Path, img: np.ndarray) -> Path:
-    native.write_image(np.ascontiguousarray(img, np.float32), str(path))
+    images.write_image(np.ascontiguousarray(img, np.float32), str(path))
     return path
 
 
@@ -206,7 +207,7 @@ def test_cli_detect_initial_file_must_match_the_sketch_size(tmp_path, detector):
 def test_a_drawn_neck_is_retried_from_a_face_shaped_box(tmp_path, native, detector):
     """Two neck lines from the jaw to the bottom edge make the ink box far taller than a face;
     the detector retries from face-shaped boxes inside it."""
-    img = native.read_image(str(EXAMPLE / "sketch.png")).copy()
+    img = images.read_image(str(EXAMPLE / "sketch.png")).copy()
     for x0, x1 in ((360, 380), (660, 640)):
         for y in range(700, 1024):
             x = int(x0 + (x1 - x0) * (y - 700) / 324)
@@ -217,7 +218,7 @@ def test_a_drawn_neck_is_retried_from_a_face_shaped_box(tmp_path, native, detect
 
 
 def test_grey_paper_and_pencil_lines_are_read_like_ink(tmp_path, native, detector):
-    img = native.read_image(str(EXAMPLE / "sketch.png"))
+    img = images.read_image(str(EXAMPLE / "sketch.png"))
     grey = 0.55 + 0.2 * img  # lines at 55 %, paper at 75 % luminance
     src = _write(native, tmp_path / "pencil.png", grey)
     doc = detector.detect(src)
@@ -243,9 +244,9 @@ def test_detector_survives_a_save_and_load(tmp_path, native, model, detector):
     model.save(str(f))
     back = native.load_statistical_model(str(f))
     assert back.has_detector
-    a = np.asarray(native.LandmarkDetector(back.detector).detect_file(
-        str(EXAMPLE / "sketch.png")).points)
-    b = np.asarray(detector.native.detect_file(str(EXAMPLE / "sketch.png")).points)
+    img = images.read_image(EXAMPLE / "sketch.png")
+    a = np.asarray(native.LandmarkDetector(back.detector).detect(img).points)
+    b = np.asarray(detector.native.detect(img).points)
     assert np.array_equal(a, b)
 
 

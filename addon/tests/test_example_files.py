@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from facesketch.core import images  # noqa: E402
 import numpy as np
 import pytest
 
@@ -37,7 +38,7 @@ def test_sketch_image(lf, native):
     assert path is not None and path.name == "sketch.png"
     assert path.is_file()
     assert path.stat().st_size < 150_000
-    img = np.asarray(native.read_image(str(path)))
+    img = np.asarray(images.read_image(str(path)))
     assert img.shape[:2] == (1024, 1024)
     grey = img[..., :3].mean(axis=-1) if img.ndim == 3 and img.shape[2] >= 3 else \
         img.reshape(1024, 1024, -1)[..., 0]

@@ -1,5 +1,6 @@
 """Properties of the built dataset and statistical model (paper section 4)."""
 
+from facesketch.core import images  # noqa: E402
 import json
 import subprocess
 
@@ -129,7 +130,7 @@ def test_dataset_labels_and_split(subjects, model_dir):
 def test_textures_carry_tone_spread(native, model_dir, subjects):
     tones = np.array([s["forehead_rgb"] for s in subjects if s["split"] == "train"])
     assert tones.std(axis=0).min() > 0.02
-    img = native.read_image(str(model_dir / "mean_texture.png"))
+    img = images.read_image(str(model_dir / "mean_texture.png"))
     assert img.shape[:2] == (512, 512)
 
 

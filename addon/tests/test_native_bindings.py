@@ -1,5 +1,6 @@
 """The pybind11 module: errors map to Python exceptions, arrays round-trip, maths holds."""
 
+from facesketch.core import images  # noqa: E402
 import numpy as np
 import pytest
 
@@ -20,8 +21,18 @@ def test_io_failures_raise_the_module_error(native, tmp_path):
     with pytest.raises(native.Error, match="not a FaceSketch model file"):
         native.load_statistical_model(str(bad))
     assert issubclass(native.Error, RuntimeError)
-    with pytest.raises(native.Error, match="no such image"):
-        native.read_image(str(tmp_path / "missing.png"))
+    with pytest.raises(FileNotFoundError, match="no such image"):
+        images.read_image(str(tmp_path / "missing.png"))
+
+
+def test_the_blender_module_links_no_image_library(native):
+    """facesketch._core (what Blender loads) needs only glibc, libstdc++, libm and libgcc_s."""
+    import subprocess
+
+    out = subprocess.run(["ldd", native.__file__], capture_output=True, text=True, check=True).stdout
+    libs = {line.split()[0] for line in out.splitlines() if "=>" in line or line.strip().startswith("/")}
+    allowed = ("linux-vdso", "libstdc++", "libm.", "libgcc_s", "libc.", "ld-linux", "/lib64/ld-linux")
+    assert all(any(a in lib for a in allowed) for lib in libs), sorted(libs)
 
 
 def test_polar_decomposition_properties(native):
@@ -40,8 +51,8 @@ def test_polar_decomposition_properties(native):
 def test_image_round_trip(native, tmp_path):
     img = np.random.default_rng(2).uniform(size=(8, 6, 3)).astype(np.float32)
     p = tmp_path / "x.png"
-    native.write_image(img, str(p))
-    back = native.read_image(str(p))
+    images.write_image(img, str(p))
+    back = images.read_image(str(p))
     assert back.shape == (8, 6, 3)
     assert np.abs(back - img).max() <= 1.0 / 255 + 1e-6
 

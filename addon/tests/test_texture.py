@@ -2,6 +2,7 @@
 
 import json
 
+from facesketch.core import images  # noqa: E402
 import numpy as np
 import pytest
 
@@ -104,7 +105,7 @@ def _cs_face(tmp_path, rec, vertices, texture=True):
     obj.write_obj(d / "face.obj", vertices, rec.triangles, rec.uv, mtl_name="face.mtl")
     obj.write_mtl(d / "face.mtl", "texture.png")
     if texture:
-        rec.fs.write_image(np.full((32, 32, 3), 0.5, np.float32), str(d / "texture.png"))
+        images.write_image(np.full((32, 32, 3), 0.5, np.float32), d / "texture.png")
     return d / "face.obj"
 
 

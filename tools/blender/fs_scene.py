@@ -5,6 +5,57 @@ import bpy
 #: Model millimetres to Blender metres.
 MM = 0.001
 
+#: Principled BSDF inputs renamed in Blender 4.0: the 4.0+ name first, then the 3.x name.
+BSDF_INPUT_NAMES = {
+    "Specular": ("Specular IOR Level", "Specular"),
+    "Subsurface": ("Subsurface Weight", "Subsurface"),
+    "Transmission": ("Transmission Weight", "Transmission"),
+    "Coat": ("Coat Weight", "Clearcoat"),
+    "Sheen": ("Sheen Weight", "Sheen"),
+    "Emission": ("Emission Color", "Emission"),
+}
+
+
+def bsdf_input(node, name):
+    """The input socket ``name`` of a Principled BSDF under this Blender's name for it
+    (BSDF_INPUT_NAMES); KeyError if it has none."""
+    for n in BSDF_INPUT_NAMES.get(name, (name,)):
+        sock = node.inputs.get(n)
+        if sock is not None:
+            return sock
+    raise KeyError(f"{node.name}: no input {name!r}")
+
+
+def set_subsurface(node, scale_m):
+    """Subsurface scattering on a Principled BSDF: Christensen-Burley (a diffusion profile: unlike
+    random walk it needs no closed volume, the face is an open mask, and is far less noisy at a
+    few samples), the node's radius (default (1, 0.2, 0.1)) times ``scale_m`` metres, coloured
+    by the base colour; ``scale_m`` 0: none. Blender 4.0+ has a weight and a scale (Subsurface
+    Weight, Subsurface Scale); in 3.x the one Subsurface input is both the radius multiplier and
+    the mix towards Subsurface Color, so the small value alone gives the same."""
+    node.subsurface_method = "BURLEY"
+    if "Subsurface Scale" in node.inputs:
+        node.inputs["Subsurface Weight"].default_value = 1.0 if scale_m > 0 else 0.0
+        node.inputs["Subsurface Scale"].default_value = scale_m
+    else:
+        node.inputs["Subsurface"].default_value = scale_m
+
+
+def node_tree(idblock, enable=False):
+    """The node tree a material or world shades with, or None. ``enable`` switches its nodes
+    on first: ``use_nodes`` before Blender 5.0, which deprecates it (a 5.0+ material or world
+    always uses its node tree)."""
+    if bpy.app.version >= (5, 0, 0):
+        return idblock.node_tree
+    if enable:
+        idblock.use_nodes = True
+    return idblock.node_tree if idblock.use_nodes else None
+
+
+def principled(nt):
+    """The node tree's Principled BSDF node, or None."""
+    return next((n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"), None)
+
 
 def clear_scene():
     """Remove every object and the data blocks the scripts create."""
@@ -28,6 +79,7 @@ def import_obj(path, validate=True):
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
-    for poly in obj.data.polygons:
-        poly.use_smooth = True
+    me = obj.data
+    me.polygons.foreach_set("use_smooth", [True] * len(me.polygons))
+    me.update()
     return obj

@@ -24,7 +24,7 @@ import numpy as np
 from bpy_extras.object_utils import world_to_camera_view
 from mathutils import Matrix
 
-from fs_scene import MM
+from fs_scene import MM, node_tree
 
 #: Names of the data blocks this module creates.
 MATERIAL_NAME = "sketch_white"
@@ -75,7 +75,7 @@ def mark_loops(obj, loops) -> int:
         w = (me.vertices[a].co - me.vertices[b].co).length
         adj[a].append((b, w))
         adj[b].append((a, w))
-        edge_of[(min(a, b), max(a, b))] = e
+        edge_of[(min(a, b), max(a, b))] = e.index
 
     def path(s, t):
         dist = {s: 0.0}
@@ -101,6 +101,7 @@ def mark_loops(obj, loops) -> int:
         return out[::-1]
 
     count = 0
+    marked = []
     for loop in loops:
         closed = loop.get("closed", True) if isinstance(loop, dict) else True
         ids = [int(i) for i in (loop["vertices"] if isinstance(loop, dict) else loop)]
@@ -108,9 +109,30 @@ def mark_loops(obj, loops) -> int:
         for s, t in pairs:
             p = path(s, t)
             for a, b in zip(p, p[1:]):
-                edge_of[(min(a, b), max(a, b))].use_freestyle_mark = True
+                marked.append(edge_of[(min(a, b), max(a, b))])
                 count += 1
+    set_freestyle_edge_marks(me, marked)
     return count
+
+
+def set_freestyle_edge_marks(me, edge_ids) -> None:
+    """Freestyle-mark the edges ``edge_ids`` of mesh ``me`` (the others keep their marks).
+    Blender 5.0 moved the marks from ``MeshEdge.use_freestyle_mark`` to the boolean edge
+    attribute ``freestyle_edge``."""
+    if not edge_ids:
+        return
+    if "use_freestyle_mark" in bpy.types.MeshEdge.bl_rna.properties:
+        for i in edge_ids:
+            me.edges[i].use_freestyle_mark = True
+        return
+    attr = me.attributes.get("freestyle_edge")
+    if attr is None:
+        attr = me.attributes.new("freestyle_edge", "BOOLEAN", "EDGE")
+    flags = np.zeros(len(me.edges), bool)
+    attr.data.foreach_get("value", flags)
+    flags[np.asarray(edge_ids, np.int64)] = True
+    attr.data.foreach_set("value", flags)
+    me.update()
 
 
 def white_material(obj, mat=None):
@@ -118,8 +140,7 @@ def white_material(obj, mat=None):
     returns the material."""
     if mat is None:
         mat = bpy.data.materials.new(MATERIAL_NAME)
-        mat.use_nodes = True
-        nt = mat.node_tree
+        nt = node_tree(mat, enable=True)
         nt.nodes.clear()
         em = nt.nodes.new("ShaderNodeEmission")
         em.inputs["Color"].default_value = (1, 1, 1, 1)
@@ -134,8 +155,7 @@ def white_material(obj, mat=None):
 def white_world(scene):
     """A pure white world background."""
     world = bpy.data.worlds.new(WORLD_NAME)
-    world.use_nodes = True
-    bg = world.node_tree.nodes["Background"]
+    bg = next(n for n in node_tree(world, enable=True).nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (1, 1, 1, 1)
     bg.inputs["Strength"].default_value = 1.0
     scene.world = world

@@ -19,9 +19,12 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
-from fs_scene import MM, clear_scene, import_obj  # noqa: E402
-from mathutils import Vector
+from fs_scene import (bsdf_input, clear_scene, import_obj, node_tree, principled,  # noqa: E402
+                      set_subsurface)
+from mathutils import Vector  # noqa: E402
 
+#: Subsurface radius scale of the skin (m): red scatters ~4 mm, green and blue less.
+SKIN_SSS_SCALE_M = 0.004
 
 
 def parse_args():
@@ -57,9 +60,10 @@ def map_kd(obj_path):
 
 
 def has_texture(mat):
-    if not mat or not mat.use_nodes:
+    nt = node_tree(mat) if mat else None
+    if nt is None:
         return False
-    for node in mat.node_tree.nodes:
+    for node in nt.nodes:
         if node.type == "BSDF_PRINCIPLED" and node.inputs["Base Color"].is_linked:
             src = node.inputs["Base Color"].links[0].from_node
             if src.type == "TEX_IMAGE" and src.image is not None:
@@ -67,11 +71,21 @@ def has_texture(mat):
     return False
 
 
+def plain_material(name):
+    """A new material whose node tree has a Principled BSDF (the default one)."""
+    mat = bpy.data.materials.new(name)
+    nt = node_tree(mat, enable=True)
+    bsdf = principled(nt)
+    if bsdf is None:
+        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        out = next((n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"), None) or \
+            nt.nodes.new("ShaderNodeOutputMaterial")
+        nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    return mat, nt, bsdf
+
+
 def textured_material(tex_path):
-    mat = bpy.data.materials.new("face_textured")
-    mat.use_nodes = True
-    nt = mat.node_tree
-    bsdf = nt.nodes["Principled BSDF"]
+    mat, nt, bsdf = plain_material("face_textured")
     img = nt.nodes.new("ShaderNodeTexImage")
     img.image = bpy.data.images.load(tex_path, check_existing=True)
     img.interpolation = "Linear"
@@ -79,13 +93,19 @@ def textured_material(tex_path):
     return mat
 
 
-def skin_tuning(mat):
-    """Soft skin: low specular, a little roughness and subsurface-free (fast) shading."""
-    for node in mat.node_tree.nodes:
+def skin_tuning(mat, subsurface=True):
+    """Soft skin on every Principled BSDF, whatever the .mtl said: dielectric, roughness 0.5, a
+    low, broad specular, no coat, sheen or transmission and, with ``subsurface``, a little
+    subsurface scattering (a few millimetres: the face is at real scale)."""
+    for node in node_tree(mat).nodes:
         if node.type == "BSDF_PRINCIPLED":
-            node.inputs["Roughness"].default_value = 0.55
-            node.inputs["Specular"].default_value = 0.25
-            node.inputs["Metallic"].default_value = 0.0
+            bsdf_input(node, "Metallic").default_value = 0.0
+            bsdf_input(node, "Roughness").default_value = 0.5
+            bsdf_input(node, "Specular").default_value = 0.35
+            bsdf_input(node, "Coat").default_value = 0.0
+            bsdf_input(node, "Sheen").default_value = 0.0
+            bsdf_input(node, "Transmission").default_value = 0.0
+            set_subsurface(node, SKIN_SSS_SCALE_M if subsurface else 0.0)
 
 
 def import_face(path):
@@ -98,15 +118,12 @@ def import_face(path):
             mat = textured_material(tex)
             how = f"built for {os.path.basename(tex)}"
         else:
-            mat = bpy.data.materials.new("face_plain")
-            mat.use_nodes = True
-            mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = \
-                (0.8, 0.65, 0.55, 1.0)
+            mat, _nt, bsdf = plain_material("face_plain")
+            bsdf.inputs["Base Color"].default_value = (0.8, 0.65, 0.55, 1.0)
             how = "plain (no texture found)"
         obj.data.materials.clear()
         obj.data.materials.append(mat)
-    skin_tuning(mat)
-    return obj, how
+    return obj, mat, how
 
 
 def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
@@ -126,7 +143,7 @@ def main():
     t0 = time.perf_counter()
     clear_scene()
     scene = bpy.context.scene
-    obj, how = import_face(os.path.abspath(a.obj))
+    obj, mat, how = import_face(os.path.abspath(a.obj))
 
     corners = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
     lo = Vector([min(c[i] for c in corners) for i in range(3)])
@@ -166,8 +183,7 @@ def main():
     area_light(scene, "rim", 35.0, 0.4, look + Vector((0.0, 0.7, 0.45)), look)
 
     world = bpy.data.worlds.new("grey")
-    world.use_nodes = True
-    bg = world.node_tree.nodes["Background"]
+    bg = next(n for n in node_tree(world, enable=True).nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (0.18, 0.18, 0.18, 1)
     bg.inputs["Strength"].default_value = 1.0
     scene.world = world
@@ -186,8 +202,10 @@ def main():
     try:
         scene.cycles.use_denoising = True
         scene.cycles.denoiser = "OPENIMAGEDENOISE"
-    except (AttributeError, TypeError):
+    except (AttributeError, TypeError):  # a Cycles built without OpenImageDenoise (Debian's)
         scene.cycles.use_denoising = False
+    # subsurface scattering speckles at these few samples unless the render is denoised
+    skin_tuning(mat, subsurface=scene.cycles.use_denoising)
     r.resolution_x = r.resolution_y = a.size
     r.resolution_percentage = 100
     r.film_transparent = False
@@ -203,8 +221,9 @@ def main():
     t1 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
     t2 = time.perf_counter()
+    sss = ", subsurface" if scene.cycles.use_denoising else ""
     print(f"render_face: wrote {out} ({a.size} px, {a.samples} samples, {a.view}, material "
-          f"{how}, render {t2 - t1:.2f} s, total {t2 - t0:.2f} s)")
+          f"{how}{sss}, render {t2 - t1:.2f} s, total {t2 - t0:.2f} s)")
 
 
 main()

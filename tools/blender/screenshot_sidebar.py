@@ -3,12 +3,17 @@
 Needs a display (not --background):
     PYTHONPATH=addon FACESKETCH_NATIVE_DIR=build/python BLENDER_USER_SCRIPTS=$(mktemp -d) \
     xvfb-run -a -s "-screen 0 1600x1500x24" blender --factory-startup \
-        --python tools/blender/screenshot_sidebar.py -- [--out docs/addon_sidebar.png]
+        --python tools/blender/screenshot_sidebar.py -- [--out docs/addon_sidebar.png] \
+        [--addon MODULE]
 
-(EMPTY.blend: any saved file, so that no splash screen covers the view.) Runs the example workflow (sketch, landmarks, reconstruct, toon CS-face), opens the sidebar on
-the FaceSketch tab, and takes the screenshot from a timer once the UI is up, then quits.
+(EMPTY.blend: any saved file, so that no splash screen covers the view.) ``--addon``: the add-on's
+module name (default ``facesketch``; ``bl_ext.user_default.facesketch`` for an installed 4.2+
+extension). Runs the example workflow (sketch, landmarks, reconstruct, toon
+CS-face), opens the sidebar on the FaceSketch tab, and takes the screenshot from a timer once the
+UI is up, then quits.
 """
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -19,11 +24,16 @@ import bpy
 REPO = Path(__file__).resolve().parents[2]
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 OUT = Path(argv[argv.index("--out") + 1]) if "--out" in argv else REPO / "docs" / "addon_sidebar.png"
+ADDON = argv[argv.index("--addon") + 1] if "--addon" in argv else "facesketch"
+#: Region.active_panel_category (writable) picks the sidebar tab; Blender 3.4 does not have it.
+HAS_PANEL_CATEGORY = "active_panel_category" in bpy.types.Region.bl_rna.properties
 
 
 def setup():
-    addon_utils.enable("facesketch", default_set=True)
-    bpy.context.preferences.addons["facesketch"].preferences.texture_size = 512
+    addon_utils.enable(ADDON, default_set=True)
+    addon = bpy.context.preferences.addons.get(ADDON)
+    if addon is not None and addon.preferences is not None:
+        addon.preferences.texture_size = 512
     ex = REPO / "data" / "example"
     for o in list(bpy.data.objects):
         bpy.data.objects.remove(o)
@@ -48,17 +58,19 @@ def prepare():
         space = area.spaces.active
         space.show_region_ui = True
         space.shading.type = 'MATERIAL'
-        # Blender 3.4 has no Region.active_panel_category: hide the other sidebar tabs (for
-        # this screenshot only) so FaceSketch is the tab shown.
-        for cls in list(bpy.types.Panel.__subclasses__()):
-            if getattr(cls, "bl_space_type", "") == 'VIEW_3D' and \
-                    getattr(cls, "bl_region_type", "") == 'UI' and \
-                    getattr(cls, "bl_category", "") != "FaceSketch" and "bl_rna" in cls.__dict__:
-                try:
-                    bpy.utils.unregister_class(cls)
-                except RuntimeError:
-                    pass
-        from facesketch import operators
+        if not HAS_PANEL_CATEGORY:
+            # Blender 3.4 cannot select a sidebar tab: hide the other sidebar tabs (for this
+            # screenshot only) so FaceSketch is the tab shown.
+            for cls in list(bpy.types.Panel.__subclasses__()):
+                if getattr(cls, "bl_space_type", "") == 'VIEW_3D' and \
+                        getattr(cls, "bl_region_type", "") == 'UI' and \
+                        getattr(cls, "bl_category", "") != "FaceSketch" and \
+                        "bl_rna" in cls.__dict__:
+                    try:
+                        bpy.utils.unregister_class(cls)
+                    except RuntimeError:
+                        pass
+        operators = importlib.import_module(f"{ADDON}.operators")
         sketch = bpy.data.objects["FaceSketch Sketch"]
         operators.front_view(bpy.context, sketch)
         space.region_3d.view_distance = 2.2 * sketch.empty_display_size
@@ -67,7 +79,22 @@ def prepare():
         traceback.print_exc()
         print(f"FAIL: screenshot setup: {exc}")
         os._exit(1)
+    if HAS_PANEL_CATEGORY:
+        # the tabs exist once the sidebar has been drawn
+        bpy.app.timers.register(select_tab, first_interval=3.0)
     bpy.app.timers.register(shoot, first_interval=6.0)
+    return None
+
+
+def select_tab():
+    try:
+        area = view3d()
+        for region in area.regions:
+            if region.type == 'UI':
+                region.active_panel_category = "FaceSketch"
+        area.tag_redraw()
+    except Exception as exc:  # noqa: BLE001
+        print(f"FAIL: screenshot: selecting the FaceSketch tab: {exc}")
     return None
 
 

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from . import reconstruct as _rec
+from . import images as _images
 
 
 def _median_ms(fn, repeat: int) -> float:
@@ -97,7 +98,7 @@ def _detect_rows(rec, repeat: int) -> list[tuple[str, float]]:
 
     det = Detector(statistical_model=rec.model)
     sketch = project_data_dir() / "example" / "sketch.png"
-    img = rec.fs.read_image(str(sketch))
+    img = _images.read_image(sketch)
     return [("detect 1024^2 sketch: read PNG + ASM search", _median_ms(lambda: det.detect(sketch), repeat)),
             ("detect 1024^2 sketch: ASM search only", _median_ms(lambda: det.native.detect(img), repeat))]
 
@@ -150,3 +151,50 @@ def _scaling(rec, repeat: int) -> list[tuple[str, float]]:
     return [(label, _median_ms(lambda: solver.solve(ex, targets), max(3, repeat // 3))),
             (f"SurfaceSolver factorisation ({len(v2)} vertices)",
              _median_ms(lambda: fs.SurfaceSolver(mean2, f2, rec.landmark_vertices), 3))]
+
+
+# ------------------------------------------------------------------- cold processes
+_IMPORT_PROBE = """
+import time, numpy
+t0 = time.process_time()
+import facesketch._core
+from facesketch.core import native
+native.load()
+print(1000.0 * (time.process_time() - t0))
+"""
+
+
+def cold_import(repeat: int = 15, python: str | None = None) -> dict:
+    """Cold import of the Blender-facing module, ``facesketch._core``, in fresh processes (numpy
+    already imported, as in Blender): median / min / max CPU ms of the import itself, and the
+    whole process against ``python -c "import numpy"``."""
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    python = python or sys.executable
+    env = dict(os.environ)
+
+    def whole(code: str) -> tuple[float, str]:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        r = subprocess.run([python, "-c", code], capture_output=True, text=True, env=env)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if r.returncode != 0:
+            raise RuntimeError(f"{python}: {r.stderr.strip()[-300:]}")
+        cpu = (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime) * 1000.0
+        return cpu, r.stdout
+
+    imp, proc, base = [], [], []
+    for _ in range(repeat):
+        cpu, out = whole(_IMPORT_PROBE)
+        imp.append(float(out.strip().splitlines()[-1]))
+        proc.append(cpu)
+        base.append(whole("import numpy")[0])
+
+    def stats(v):
+        return {"median": round(statistics.median(v), 2), "min": round(min(v), 2),
+                "max": round(max(v), 2)}
+
+    return {"import_core_cpu_ms": stats(imp), "process_cpu_ms": stats(proc),
+            "baseline_python_numpy_cpu_ms": stats(base), "runs": repeat, "python": python}

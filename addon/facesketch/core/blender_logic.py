@@ -40,7 +40,6 @@ import numpy as np
 
 from . import landmark_file as _lf
 from .detect import LOW_CONFIDENCE  # noqa: F401  (the panel's warning threshold)
-from .paths import model_file as _model_file
 from .reconstruct import ETHNICITIES, GENDERS  # noqa: F401  (the enum items of the scene settings)
 
 # ---- names (INTERFACE.md "Blender add-on")
@@ -450,39 +449,37 @@ def blender_pixels_to_image(flat, width: int, height: int, channels: int = 4,
 
 
 # ---- paths
-def build_info(package_dir) -> dict:
-    """``data/build_info.json`` written by package-addon (the checkout's model path)."""
-    p = Path(package_dir) / "data" / "build_info.json"
-    try:
-        return json.loads(p.read_text())
-    except (OSError, ValueError):
-        return {}
+#: The model bundle's folder inside the installed extension.
+EXTENSION_BUNDLE_DIR = "model"
 
 
-def resolve_model_dir(preference: str, package_dir, repo_dir) -> Path:
-    """The model directory: the add-on preference, else $FACESKETCH_MODEL, else the model path
-    recorded when the add-on zip was built, else <checkout>/build/model."""
+def resolve_model_dir(preference: str, extension_dir) -> Path:
+    """The model bundle to use: the add-on preference, else the bundle inside the installed
+    extension, else $FACESKETCH_MODEL; when none exists, the extension's (for the error)."""
     if preference and preference.strip():
         return Path(os.path.expanduser(preference.strip()))
+    bundled = Path(extension_dir) / EXTENSION_BUNDLE_DIR
+    if bundled.exists():
+        return bundled
     env = os.environ.get("FACESKETCH_MODEL")
     if env:
         return Path(env)
-    info = build_info(package_dir)
-    if info.get("model_dir"):
-        return Path(info["model_dir"])
-    return Path(repo_dir) / "build" / "model"
+    return bundled
 
 
-MODEL_BUILD_HINT = "build it with `tools/facesketch build-model` (or ./setup.sh) in the checkout"
+MODEL_BUILD_HINT = ("reinstall the FaceSketch extension, or set the model path in the add-on "
+                    "preferences to a model bundle (`tools/facesketch build-model` makes one)")
 
 
-def check_model_dir(d) -> Path:
-    """The model file of a model folder (or .fsm file); the error says how to get one."""
+def check_model_dir(d):
+    """The opened model bundle at ``d`` (a ModelBundle); BundleError (a ValueError) naming the
+    file and saying how to get a good one."""
+    from . import bundle as _bundle
+
     try:
-        return _model_file(Path(d))
-    except FileNotFoundError as exc:
-        raise FileNotFoundError(f"{exc} (or ./setup.sh in the checkout), or set the model path "
-                                "in the add-on preferences") from None
+        return _bundle.ModelBundle.open(d)
+    except _bundle.BundleError as exc:
+        raise _bundle.BundleError(f"{exc}; {MODEL_BUILD_HINT}") from None
 
 
 # ---- throttling

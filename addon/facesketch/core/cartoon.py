@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import obj as _obj
+from . import images as _images
 
 MODES = ("surface-only", "blend")
 COLORS = ("rgb", "hsv")
@@ -75,7 +76,7 @@ def load_cs_face(path, triangles: np.ndarray, fs) -> CsFace:
         raise ValueError(f"{path}: no texture beside it (texture.png, {path.stem}.png or the "
                          f".mtl's map_Kd)")
     try:
-        img = np.asarray(fs.read_image(str(tex)))
+        img = np.asarray(_images.read_image(tex))
     except RuntimeError as exc:
         raise ValueError(f"{tex}: CS-face texture is not a readable image ({exc})") from None
     if img.ndim == 2:

@@ -14,31 +14,29 @@ from pathlib import Path
 
 from . import native as _native
 from .paths import data_dir, model_dir, model_file
+from . import images as _images
 
 
 class CliError(Exception):
     """A user-facing error: printed as one line, exit status 2."""
 
 
-def _model_paths(model: str | None) -> tuple[Path, Path]:
+def _open_bundle(model: str | None):
+    from . import bundle as _bundle
+
     try:
-        f = model_file(model)
-    except FileNotFoundError as exc:
+        return _bundle.ModelBundle.open(_bundle.resolve(model))
+    except (FileNotFoundError, _bundle.BundleError) as exc:
         raise CliError(str(exc)) from exc
-    return f.parent, f
 
 
 def model_summary(model: str | None = None) -> dict:
-    """The ``info --json`` object (INTERFACE.md) for a built model."""
+    """The ``info --json`` object (INTERFACE.md) for a model bundle."""
     fs = _native.load()
-    d, f = _model_paths(model)
+    b = _open_bundle(model)
+    f = b.model_file
     m = fs.load_statistical_model(str(f))
-    subjects_file = d / "dataset" / "subjects.json"
-    if not subjects_file.is_file():
-        raise CliError(f"{subjects_file}: dataset description not found; rebuild the model")
-    subjects = json.loads(subjects_file.read_text())["subjects"]
-    train = [s for s in subjects if s["split"] == "train"]
-    held = [s for s in subjects if s["split"] == "heldout"]
+    summary = b.summary
 
     def pca_info(p) -> dict:
         return {"components": p.num_components, "dimension": p.dimension,
@@ -48,17 +46,7 @@ def model_summary(model: str | None = None) -> dict:
     return {
         "template": {"vertices": m.num_vertices, "triangles": m.num_triangles,
                      "landmarks": len(m.landmark_vertices)},
-        "subjects": {
-            "train": len(train), "heldout": len(held),
-            "female": sum(s["gender"] == "female" for s in train),
-            "male": sum(s["gender"] == "male" for s in train),
-            "by_ethnicity": {e: sum(s["ethnicity"] == e for s in train)
-                             for e in ("european", "african", "asian")},
-            "age_years": {"min": round(min(s["age_years"] for s in train), 1),
-                          "max": round(max(s["age_years"] for s in train), 1)},
-            "heldout_female": sum(s["gender"] == "female" for s in held),
-            "heldout_male": sum(s["gender"] == "male" for s in held),
-        },
+        "subjects": dict(summary),
         "landmark_pca": pca_info(m.landmark_pca),
         "regional_landmark_pca": {r.name: pca_info(r.pca) for r in m.regions},
         "vertex_pca": pca_info(m.vertex_pca),
@@ -76,6 +64,7 @@ def model_summary(model: str | None = None) -> dict:
                      if m.has_detector else {"trained": False}),
         "model_format_version": int(fs.MODEL_FORMAT_VERSION),
         "model_file": str(f.resolve()),
+        "bundle": str(b.root.resolve()),
     }
 
 
@@ -116,6 +105,10 @@ def cmd_build_model(args) -> int:
         raise CliError(str(exc)) from exc
     if not args.no_detector:
         build_detector(out, blender=args.blender, jobs=args.jobs, progress=say)
+    from . import bundle as _bundle
+    from .paths import project_data_dir
+
+    _bundle.write(out, project_data_dir())
     if not args.quiet:
         _print_summary(model_summary(str(out)))
     return 0
@@ -187,6 +180,13 @@ def cmd_info(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
 
+    if args.cold_import:
+        r = bench.cold_import(repeat=args.repeat)
+        print(f"cold import of facesketch._core ({r['runs']} fresh processes of {r['python']}), CPU ms:")
+        for k in ("import_core_cpu_ms", "process_cpu_ms", "baseline_python_numpy_cpu_ms"):
+            v = r[k]
+            print(f"  {k:32s} median {v['median']:8.2f}  min {v['min']:8.2f}  max {v['max']:8.2f}")
+        return 0
     try:
         bench.run(model=args.model, repeat=args.repeat, build=args.build, data=args.data,
                   scaling=not args.no_scaling)
@@ -225,7 +225,7 @@ def _write_outputs(out: Path, files: dict) -> None:
 
 
 def cmd_reconstruct(args) -> int:
-    from . import cartoon, landmark_file, obj, reconstruct, texture
+    from . import cartoon, landmark_file, pipeline, reconstruct, texture
 
     t0 = time.perf_counter()
     settings = reconstruct.Settings(gender=args.gender, ethnicity=args.ethnicity,
@@ -253,46 +253,21 @@ def cmd_reconstruct(args) -> int:
         raise CliError(str(exc)) from exc
     cs = cartoon.load_cs_face(args.cartoon, rec.triangles, rec.fs) if args.cartoon else None
     t_load = time.perf_counter()
+    request = pipeline.Request(
+        landmarks=lf, settings=settings,
+        texture_size=None if args.no_texture else args.texture_size,
+        cartoon=pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
+        if cs is not None else None)
     try:
-        result = rec.reconstruct(lf, settings)
+        result = pipeline.run(rec, request)
     except ValueError as exc:
         raise CliError(f"{args.landmarks}: {exc}") from exc
-    report = {"format": "facesketch.report", "version": 1,
-              "input": str(Path(args.landmarks).resolve()), "model_file": str(rec.model_file)}
-    report.update(result.report)
-    timings = {"load": round((t_load - t0) * 1000.0, 3)}
-    timings.update(result.timings_ms)
-    vertices = result.vertices
-    if cs is not None:
-        t_c = time.perf_counter()
-        vertices, cinfo = cartoon.cartoon_surface(rec, cs, result.landmarks3d, args.cartoon_mode,
-                                                  args.cartoon_weight, settings)
-        cinfo["color"] = args.cartoon_color
-        report["cartoon"] = cinfo
-        timings["cartoon_surface"] = round((time.perf_counter() - t_c) * 1000.0, 3)
-    files: dict = {}
-    t_tex = time.perf_counter()
-    if not args.no_texture:
-        synth = rec.texture_synthesizer(args.texture_size)
-        img, tinfo = synth.synthesize(result.landmarks3d, settings.gender, settings.ethnicity,
-                                      settings.skin_tone)
-        if cs is not None:
-            img = synth.cartoon_texture(img, cs.texture, args.cartoon_weight, args.cartoon_color)
-            tinfo["cartoon"] = {"base": str(cs.texture_path), "color": args.cartoon_color,
-                                "human_detail": round(1.0 - args.cartoon_weight, 4)}
-        report["texture"] = tinfo
-        files["face_texture.png"] = lambda path, img=img: rec.fs.write_image(img, str(path))
-    timings["texture"] = round((time.perf_counter() - t_tex) * 1000.0, 3)
-    mtl = None if args.no_texture else "face.mtl"
-    files["face.obj"] = obj.obj_text(vertices, rec.triangles, rec.uv, mtl_name=mtl)
-    if mtl:
-        files["face.mtl"] = obj.mtl_text("face_texture.png")
-    files["landmarks3d.json"] = reconstruct.dumps(reconstruct.landmarks3d_json(
-        result.landmarks3d, list(rec.model.landmark_names), lf.observed))
-    timings["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
-    report["timings_ms"] = timings
-    files["report.json"] = reconstruct.dumps(report)
-    _write_outputs(out, files)
+    head = {"format": "facesketch.report", "version": 1,
+            "input": str(Path(args.landmarks).resolve()), "model_file": str(rec.model_file)}
+    result.report["timings_ms"] = {"load": round((t_load - t0) * 1000.0, 3),
+                                   **result.report["timings_ms"],
+                                   "total": round((time.perf_counter() - t0) * 1000.0, 3)}
+    _write_outputs(out, pipeline.files(result, head))
     return 0
 
 
@@ -329,14 +304,29 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_package_addon(args) -> int:
+    from . import bundle as _bundle
+    from . import package
+
+    say = None if args.quiet else print
+    try:
+        info = package.build_extension(args.out, model=args.model, build_dir=args.build_dir,
+                                       blender=args.blender, progress=say)
+    except (package.PackageError, _bundle.BundleError, FileNotFoundError) as exc:
+        raise CliError(str(exc)) from exc
+    print(f"{info['zip']}: {info['files']} files, {info['bytes'] / 2**20:.1f} MiB, wheels "
+          f"{', '.join(info['wheels'])} (built and validated by {info['tool']})")
+    return 0
+
+
+def cmd_package_wheels(args) -> int:
     from . import package
 
     try:
-        info = package.build_zip(args.out, native_dir=args.native_dir, model=args.model)
-    except FileNotFoundError as exc:
+        wheels = package.build_wheels(args.out, build_dir=args.build_dir)
+    except package.PackageError as exc:
         raise CliError(str(exc)) from exc
-    print(f"{info['zip']}: {info['files']} files, {info['bytes'] / 1e6:.1f} MB "
-          f"(model: {info['model_dir']})")
+    for w in wheels:
+        print(w)
     return 0
 
 
@@ -395,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--no-scaling", action="store_true", help="skip the 8k-vertex template")
     be.add_argument("--build", action="store_true", help="also time build-model from the raw data")
     be.add_argument("--data", help="open data directory for --build")
+    be.add_argument("--cold-import", action="store_true",
+                    help="CPU cost of importing facesketch._core in fresh processes")
     be.set_defaults(func=cmd_bench)
     # ---- evaluate
     ev = sub.add_parser("evaluate", help="accuracy table on the held-out faces (paper section 8)")
@@ -409,11 +401,17 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="with --detector: no figure")
     ev.set_defaults(func=cmd_evaluate)
     # ---- end evaluate
-    pa = sub.add_parser("package-addon", help="build the installable Blender add-on zip")
+    pa = sub.add_parser("package-addon", help="build the Blender extension zip (wheels + model)")
     pa.add_argument("--out", required=True, help="the .zip to write")
-    pa.add_argument("--native-dir", help="folder of the compiled _facesketch module (build/python)")
-    pa.add_argument("--model", help="model folder recorded as the add-on's default (build/model)")
+    pa.add_argument("--model", help="model bundle to ship (default: build/model/bundle)")
+    pa.add_argument("--build-dir", help="CMake build folder with the modules (default: build)")
+    pa.add_argument("--blender", help="Blender 4.2+ whose extension tool builds the zip")
+    pa.add_argument("--quiet", action="store_true", help="no progress lines")
     pa.set_defaults(func=cmd_package_addon)
+    pw = sub.add_parser("package-wheels", help="build the manylinux wheels of the runtime")
+    pw.add_argument("--out", required=True, help="folder for the wheels")
+    pw.add_argument("--build-dir", help="CMake build folder with the modules (default: build)")
+    pw.set_defaults(func=cmd_package_wheels)
     return p
 
 

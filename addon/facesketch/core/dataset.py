@@ -41,6 +41,7 @@ from . import obj as _obj
 from . import template as _template
 from .paths import data_dir as _data_dir, project_data_dir
 from .reconstruct import ETHNICITIES, GENDERS
+from . import images as _images
 
 #: MakeHuman skin folder names per ethnicity label.
 SKIN_RACE = {"european": "caucasian", "african": "african", "asian": "asian"}
@@ -220,7 +221,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
 
     def skin_texture(path: Path) -> np.ndarray:
         if path not in cache:
-            src = fs.read_image(str(path))[..., :3]
+            src = _images.read_image(path)[..., :3]
             cache[path] = fs.resample_texture(src, tmpl.body_uv, tmpl.uv, tri, size, size, 4, 0.0)
         return cache[path]
 
@@ -235,11 +236,11 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
                                                     sub.shape.gender_label, sub.skin["variant"]))
         img = _apply_tone(img, sub.tone["gain"], np.asarray(sub.tone["cast"]))
         sub.forehead_rgb = img[fh_mask].mean(axis=0).astype(np.float64)
-        fs.write_image(img, str(tex_dir / f"{sub.subject_id}.png"))
+        _images.write_image(img, tex_dir / f"{sub.subject_id}.png", level=6)
         if sub.split == "train":
             mean_tex += img
     mean_tex /= sum(1 for x in subjects if x.split == "train")
-    fs.write_image(mean_tex.astype(np.float32), str(out / "mean_texture.png"))
+    _images.write_image(mean_tex.astype(np.float32), out / "mean_texture.png", level=6)
     t0 = lap("textures", t0)
 
     train = [x for x in subjects if x.split == "train"]

@@ -24,7 +24,8 @@ import numpy as np
 
 from . import landmark_file as _lf
 from . import native as _native
-from .paths import model_file as _model_file
+from . import bundle as _bundle
+from . import images as _images
 
 #: Detection refuses images smaller or larger than this (pixels per side); see the README.
 MIN_SIDE = 64
@@ -67,7 +68,7 @@ def train(examples: list[tuple[Path, np.ndarray]], options: dict | None = None,
     trainer = fs.ActiveShapeModelTrainer(fs.landmark_contour_neighbours_83(), o)
     t0 = time.perf_counter()
     for n, (img, pts) in enumerate(examples):
-        trainer.add_file(str(img), np.ascontiguousarray(pts, float))
+        trainer.add(_images.read_image(img), np.ascontiguousarray(pts, float))
         if progress and (n + 1) % 50 == 0:
             progress(f"  detector: {n + 1}/{len(examples)} training sketches")
     asm = trainer.finish()
@@ -97,7 +98,12 @@ class Detector:
 
     def __init__(self, model: os.PathLike | str | None = None, statistical_model=None):
         self.fs = _native.load()
-        self.model_file = _model_file(model) if statistical_model is None else None
+        self.model_file = None
+        if statistical_model is None:
+            p = _bundle.resolve(model)
+            # A bare model file (model building, tests) or a bundle / a model directory.
+            self.model_file = p if p.suffix == ".fsm" and p.is_file() else \
+                _bundle.ModelBundle.open(p).model_file
         m = statistical_model or self.fs.load_statistical_model(str(self.model_file))
         if not m.has_detector:
             raise DetectorMissing(
@@ -122,13 +128,13 @@ class Detector:
             raise ValueError(f"{path}: {path.stat().st_size} bytes is too large for a sketch")
         t0 = time.perf_counter()
         try:
-            w, h, _ = self.fs.read_image_size(str(path))  # the header only: refuse before decoding
+            w, h, _ = _images.read_image_size(path)  # the header only: refuse before decoding
             check_size(w, h, str(path))
             if initial_size is not None and tuple(initial_size) != (w, h):
                 raise ValueError(f"{initial_source}: the initial landmarks are for a "
                                  f"{initial_size[0]}x{initial_size[1]} image, {path.name} is "
                                  f"{w}x{h}")
-            img = self.fs.read_image(str(path))
+            img = _images.read_image(path)
         except RuntimeError as exc:  # facesketch Error: missing, not an image, undecodable
             raise ValueError(str(exc)) from None
         doc = self.detect_pixels(img, path.name, initial, observed)

@@ -27,6 +27,7 @@ from . import landmark_file as _lf
 from . import reconstruct as _rc
 from .evaluate import aligned_errors
 from .paths import REPO_DIR
+from . import images as _images
 
 REGIONS = {"eyes": range(0, 16), "brows": range(16, 36), "nose": range(36, 48),
            "mouth": range(48, 68), "outline": range(68, 83)}
@@ -153,7 +154,7 @@ def write_figure(arrays: list, path: Path, count: int = 4) -> Path:
     fig, axs = plt.subplots(1, count, figsize=(3.2 * count, 3.6))
     for ax, k in zip(np.atleast_1d(axs), idx):
         img_path, truth, found, row = pick[k]
-        img = fs.read_image(str(img_path))
+        img = _images.read_image(img_path)
         ax.imshow(img[..., 0], cmap="gray", vmin=0, vmax=1)
         ax.plot(truth[:, 0], truth[:, 1], "o", ms=2.2, color="#1a9850", label="true")
         ax.plot(found[:, 0], found[:, 1], "+", ms=3.5, mew=0.8, color="#d73027", label="detected")

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import landmark_file as _lf
 from . import native as _native
-from .paths import model_file as _model_file
+from . import bundle as _bundle
 
 GENDERS = ("female", "male")
 ETHNICITIES = ("european", "african", "asian")
@@ -70,11 +70,16 @@ class Reconstructor:
     """The model plus its prepared solvers."""
 
     def __init__(self, model: str | Path | None = None):
+        """``model``: a model bundle, or a model directory holding one (default:
+        ``$FACESKETCH_MODEL``, else the checkout's build/model). Raises BundleError (a
+        ValueError) naming the file when it is missing or unusable."""
         t0 = time.perf_counter()
         self.fs = _native.load()
-        f = _model_file(model)
+        self.bundle = _bundle.ModelBundle.open(_bundle.resolve(model))
+        f = self.bundle.model_file
         self.model_file = f
-        self.model_dir = f.parent
+        #: The build directory (dataset, evaluation data) when the bundle sits in one.
+        self.model_dir = self.bundle.build_dir or self.bundle.root
         self.model = self.fs.load_statistical_model(str(f))
         m = self.model
         self.mean = np.asarray(m.mean_vertices)

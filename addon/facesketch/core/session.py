@@ -54,25 +54,34 @@ class Session:
         return [(p.name, p / "face.obj") for p in sorted(d.iterdir()) if (p / "face.obj").is_file()]
 
     # ---- the model
+    @staticmethod
+    def _model_key(model_dir):
+        """What identifies a loaded model: the bundle's model file, its size and mtime (a file
+        replaced while Blender runs is loaded anew)."""
+        f = bl.check_model_dir(model_dir).model_file.resolve()
+        st = f.stat()
+        return (f, st.st_size, st.st_mtime_ns)
+
     def is_loaded(self, model_dir) -> bool:
         try:
-            f = bl.check_model_dir(model_dir)
-        except FileNotFoundError:
+            key = self._model_key(model_dir)
+        except (OSError, ValueError):
             return False
-        return self._rec is not None and self._rec_file == f.resolve()
+        return self._rec is not None and self._rec_file == key
 
     def reconstructor(self, model_dir, progress=None):
-        """The cached Reconstructor for ``model_dir`` (loaded on first use; FileNotFoundError
-        with the build command when the model is missing)."""
-        f = bl.check_model_dir(model_dir).resolve()
-        if self._rec is None or self._rec_file != f:
+        """The cached Reconstructor for the bundle at ``model_dir`` (loaded on first use;
+        BundleError, a ValueError, naming the file when it is missing or unusable)."""
+        key = self._model_key(model_dir)
+        f = key[0].parent
+        if self._rec is None or self._rec_file != key:
             from .reconstruct import Reconstructor
 
             if progress:
                 progress(0.1, "loading the FaceSketch model")
             self._rec = None
             self._rec = Reconstructor(f)
-            self._rec_file = f
+            self._rec_file = key
             if progress:
                 progress(0.5, "model loaded")
         return self._rec

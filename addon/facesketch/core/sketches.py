@@ -418,6 +418,16 @@ def _cached(out_dir: Path, key: str) -> dict | None:
 
 
 # ---------------------------------------------------------------- Blender
+def blender_env(blender: str) -> dict:
+    """The environment to start ``blender`` in: Blender's own folder first on PATH. Debian's
+    Blender embeds the system libpython, which takes its home from the first ``python3`` on PATH;
+    with pyenv's ``versions/*/bin`` first (as pyenv's shims of ctest or cmake put it) it would
+    load pyenv's standard library and lose Debian's numpy."""
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(Path(blender).resolve().parent), env.get("PATH", "")])
+    return env
+
+
 def find_blender(blender: os.PathLike | str | None = None) -> str:
     """``blender``, else ``$BLENDER``, else ``blender`` on PATH; FileNotFoundError if none."""
     cand = str(blender) if blender else os.environ.get("BLENDER") or shutil.which("blender")
@@ -433,7 +443,8 @@ def find_blender(blender: os.PathLike | str | None = None) -> str:
 def blender_version(blender: str) -> str:
     """The first line of ``blender --version`` (e.g. "Blender 3.4.1"), or "" when it fails."""
     try:
-        r = subprocess.run([blender, "--version"], capture_output=True, text=True, timeout=60)
+        r = subprocess.run([blender, "--version"], capture_output=True, text=True, timeout=60,
+                           env=blender_env(blender))
     except (OSError, subprocess.SubprocessError):
         return ""
     return next((ln.strip() for ln in r.stdout.splitlines() if ln.startswith("Blender")), "")
@@ -470,7 +481,8 @@ def run_blender_jobs(docs: Sequence[dict], work_dir: os.PathLike | str,
         if threads > 0:
             cmd += ["--threads", str(threads)]
         try:
-            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, bufsize=1)
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, bufsize=1,
+                                 env=blender_env(blender))
         except OSError as exc:
             err.close()
             for q, *_ in procs:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from . import images as _images
 
 #: How far each region's UV mask extends beyond the convex hull of its landmarks (scale about the
 #: hull's centroid).
@@ -137,10 +138,9 @@ class TextureSynthesizer:
         self.rec = rec
         self.fs = rec.fs
         self.size = size
-        doc = json.loads((rec.model_dir / "dataset" / "subjects.json").read_text())
-        self.train = [s for s in doc["subjects"] if s["split"] == "train"]
+        self.train = rec.bundle.train_subjects
         if len(self.train) != rec.model.num_subjects:
-            raise ValueError(f"{rec.model_dir}: dataset and model disagree on the training subjects")
+            raise ValueError(f"{rec.bundle.root}: bundle and model disagree on the training subjects")
         self._tri32 = np.ascontiguousarray(rec.triangles, np.int32)
         tri, _bary, inside = self.fs.rasterize_uv(rec.uv, self._tri32, size, size, 4)
         self.layout = Layout(size, np.asarray(tri), np.asarray(inside, bool), np.asarray(tri) >= 0)
@@ -149,10 +149,8 @@ class TextureSynthesizer:
         self._masks: dict[str, np.ndarray] = {}
         names = list(rec.model.landmark_names)
         from . import landmarks83
-        from .paths import project_data_dir
-
         regions = {e["name"]: e["region"] for e in
-                   landmarks83.load_landmarks83_json(project_data_dir() / "landmarks83.json")}
+                   landmarks83.load_landmarks83_json(rec.bundle.table("landmarks83.json"))}
         self.landmark_region = [regions[n] for n in names]
 
     # ---- images
@@ -169,13 +167,12 @@ class TextureSynthesizer:
 
     def subject_texture(self, i: int) -> np.ndarray:
         if i not in self._textures:
-            path = self.rec.model_dir / "dataset" / self.train[i]["texture"]
-            self._textures[i] = self._resize(self.fs.read_image(str(path)))
+            self._textures[i] = self._resize(_images.read_image(self.rec.bundle.texture_file(i)))
         return self._textures[i]
 
     def mean_texture(self) -> np.ndarray:
         if self._mean is None:
-            self._mean = self._resize(self.fs.read_image(str(self.rec.model_dir / "mean_texture.png")))
+            self._mean = self._resize(_images.read_image(self.rec.bundle.mean_texture_file))
         return self._mean
 
     def region_mask(self, region: str) -> np.ndarray:

@@ -13,12 +13,6 @@
 
 namespace facesketch {
 
-Image::Image(int w, int h, int c, float fill)
-    : width(w),
-      height(h),
-      channels(c),
-      pixels(static_cast<size_t>(std::max(0, w)) * std::max(0, h) * std::max(0, c), fill) {}
-
 Image read_image(const std::string& path) {
   if (!std::filesystem::is_regular_file(path)) throw Error(path + ": no such image file");
   auto in = OIIO::ImageInput::open(path);

@@ -9,7 +9,6 @@
 
 #include "asm_common.h"
 #include "facesketch/error.h"
-#include "facesketch/io/read_image.h"
 #include "facesketch/landmarks/procrustes_2d.h"
 
 namespace facesketch {
@@ -117,16 +116,6 @@ void ActiveShapeModelTrainer::add(const Image& sketch, const Eigen::Ref<const Ma
   const Eigen::Vector2d box = stats.box_max - stats.box_min;
   box_aspects_.push_back(box.y() / std::max(1.0, box.x()));
   shapes_.push_back(q);
-}
-
-void ActiveShapeModelTrainer::add_file(const std::string& path,
-                                       const Eigen::Ref<const MatrixXdR>& points) {
-  const Image img = read_image(path);
-  try {
-    add(img, points);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(path + ": " + std::string(e.what()));
-  }
 }
 
 ActiveShapeModel ActiveShapeModelTrainer::finish() const {

@@ -86,8 +86,6 @@ class ActiveShapeModelTrainer {
   /// Add one sketch and its #L by 2 true landmarks. Throws std::invalid_argument for a wrong
   /// point count, non-finite points or an image without ink.
   void add(const Image& sketch, const Eigen::Ref<const MatrixXdR>& points);
-  /// add() for an image file (read with OpenImageIO; throws facesketch::Error if unreadable).
-  void add_file(const std::string& path, const Eigen::Ref<const MatrixXdR>& points);
   int size() const { return static_cast<int>(shapes_.size()); }
   /// Build the model; throws std::invalid_argument with fewer than 10 examples.
   ActiveShapeModel finish() const;

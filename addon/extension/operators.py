@@ -17,9 +17,11 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 from mathutils import Matrix, Quaternion
 
 from . import preferences
-from .core import blender_logic as bl
-from .core import session as _session
-from .core.paths import PACKAGE_DIR, REPO_DIR
+from facesketch.core import blender_logic as bl
+from facesketch.core import session as _session
+
+#: The installed extension's folder (its model bundle is in model/).
+EXTENSION_DIR = Path(__file__).resolve().parent
 
 
 class FaceSketchError(Exception):
@@ -29,7 +31,7 @@ class FaceSketchError(Exception):
 # ---------------------------------------------------------------- settings and model
 def model_dir(context=None) -> Path:
     p = preferences.get(context)
-    return bl.resolve_model_dir(p.model_path if p else "", PACKAGE_DIR, REPO_DIR)
+    return bl.resolve_model_dir(p.model_path if p else "", EXTENSION_DIR)
 
 
 def texture_size(context=None) -> int:
@@ -70,7 +72,7 @@ def reconstructor(context, progress=None):
     sess = _session.get()
     try:
         rec = sess.reconstructor(model_dir(context), progress)
-    except FileNotFoundError as exc:
+    except (OSError, ValueError, RuntimeError) as exc:  # missing, incomplete or corrupt bundle
         raise FaceSketchError(str(exc)) from None
     fill_swatches(context.scene, rec)
     return rec
@@ -88,7 +90,7 @@ def fill_swatches(scene, rec) -> None:
 
 
 def settings_of(scene):
-    from .core.reconstruct import Settings
+    from facesketch.core.reconstruct import Settings
 
     s = scene.facesketch
     proj = bl.cli_word(s.projection)
@@ -281,6 +283,44 @@ def scene_landmark_file(scene, where="<scene landmarks>"):
         raise FaceSketchError(str(exc)) from None
 
 
+# ---------------------------------------------------------------- Blender version differences
+#: ``MeshPolygon.loop_total`` is read-only since Blender 3.6 (the face sizes follow from
+#: ``loop_start``); before, it has to be written too.
+LOOP_TOTAL_WRITABLE = not bpy.types.MeshPolygon.bl_rna.properties["loop_total"].is_readonly
+
+#: Principled BSDF inputs renamed in Blender 4.0: the 4.0+ name first, then the 3.x name.
+BSDF_INPUT_NAMES = {
+    "Specular": ("Specular IOR Level", "Specular"),
+    "Subsurface": ("Subsurface Weight", "Subsurface"),
+    "Transmission": ("Transmission Weight", "Transmission"),
+    "Coat": ("Coat Weight", "Clearcoat"),
+    "Coat Roughness": ("Coat Roughness", "Clearcoat Roughness"),
+    "Sheen": ("Sheen Weight", "Sheen"),
+    "Emission": ("Emission Color", "Emission"),
+}
+
+
+def bsdf_input(node, name):
+    """The input socket ``name`` of a Principled BSDF under this Blender's name for it
+    (BSDF_INPUT_NAMES); KeyError if it has none."""
+    for n in BSDF_INPUT_NAMES.get(name, (name,)):
+        sock = node.inputs.get(n)
+        if sock is not None:
+            return sock
+    raise KeyError(f"{node.name}: no input {name!r}")
+
+
+def node_tree(idblock, enable=False):
+    """The node tree a material (or world) shades with, or None. ``enable`` switches its nodes
+    on first: ``use_nodes`` before Blender 5.0, which deprecates it (a 5.0+ material always
+    uses its node tree)."""
+    if bpy.app.version >= (5, 0, 0):
+        return idblock.node_tree
+    if enable:
+        idblock.use_nodes = True
+    return idblock.node_tree if idblock.use_nodes else None
+
+
 # ---------------------------------------------------------------- meshes, images, materials
 def build_mesh(name, vertices_mm, triangles, uv):
     co, loops, starts, totals, uvs = bl.mesh_arrays(vertices_mm, triangles, uv)
@@ -291,7 +331,8 @@ def build_mesh(name, vertices_mm, triangles, uv):
     mesh.loops.foreach_set("vertex_index", loops)
     mesh.polygons.add(len(starts))
     mesh.polygons.foreach_set("loop_start", starts)
-    mesh.polygons.foreach_set("loop_total", totals)
+    if LOOP_TOTAL_WRITABLE:  # Blender < 3.6; later versions derive it from loop_start
+        mesh.polygons.foreach_set("loop_total", totals)
     layer = mesh.uv_layers.new(name="UVMap")
     layer.data.foreach_set("uv", uvs)
     mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), bool))
@@ -344,8 +385,7 @@ def image_to_array(im, rgb=True) -> np.ndarray:
 
 def textured_material(name, image):
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nt = mat.node_tree
+    nt = node_tree(mat, enable=True)
     bsdf = next((n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'), None)
     if bsdf is None:
         bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
@@ -358,20 +398,20 @@ def textured_material(name, image):
     tex.location = (bsdf.location.x - 320, bsdf.location.y)
     tex.image = image
     tex.interpolation = 'Linear'
-    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
-    bsdf.inputs["Roughness"].default_value = 0.6
-    if "Specular" in bsdf.inputs:
-        bsdf.inputs["Specular"].default_value = 0.3
+    nt.links.new(tex.outputs["Color"], bsdf_input(bsdf, "Base Color"))
+    bsdf_input(bsdf, "Roughness").default_value = 0.6
+    bsdf_input(bsdf, "Specular").default_value = 0.3
+    bsdf_input(bsdf, "Metallic").default_value = 0.0
     return mat
 
 
 def material_image(obj):
     """The image of the first Image Texture node in the object's materials, or None."""
     for slot in obj.material_slots:
-        mat = slot.material
-        if mat is None or not mat.use_nodes:
+        nt = node_tree(slot.material) if slot.material is not None else None
+        if nt is None:
             continue
-        for n in mat.node_tree.nodes:
+        for n in nt.nodes:
             if n.type == 'TEX_IMAGE' and n.image is not None:
                 return n.image
     return None
@@ -450,7 +490,7 @@ def solve_face(context, rec, with_texture=True, progress=None):
 
 def cs_face_from_object(rec, obj):
     """A core CsFace from a Blender mesh object (its mesh data, Blender frame) and its image."""
-    from .core.cartoon import CsFace
+    from facesketch.core.cartoon import CsFace
 
     if obj is None:
         raise FaceSketchError("no CS-face chosen: pick a mesh in Cartoon > CS-face, or import "
@@ -555,7 +595,7 @@ class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
     def run(self, context):
-        from .core import landmark_file
+        from facesketch.core import landmark_file
 
         scene = context.scene
         path = bpy.path.abspath(self.filepath)
@@ -603,7 +643,7 @@ class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
         return super().invoke(context, event)
 
     def run(self, context):
-        from .core import landmark_file
+        from facesketch.core import landmark_file
 
         if not self.filepath:
             raise FaceSketchError("no output file given")
@@ -741,8 +781,9 @@ class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
     def run(self, context):
         with _Progress(context) as progress:
             rec = reconstructor(context, progress)
-        tex_file = rec.model_dir / "mean_texture.png"
-        img = np.asarray(rec.fs.read_image(str(tex_file)), np.float32)
+        from facesketch.core import images
+
+        img = np.asarray(images.read_image(rec.bundle.mean_texture_file), np.float32)
         obj = add_cs_face_object(context, bl.CS_FACE_OBJECT, rec.mean, rec, img)
         self.report({'INFO'}, f"{obj.name}: sculpt and paint it, then Make Cartoon")
 
@@ -754,7 +795,7 @@ class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
     filter_glob: StringProperty(default="*.obj", options={'HIDDEN'})
 
     def run(self, context):
-        from .core import cartoon
+        from facesketch.core import cartoon
 
         path = Path(bpy.path.abspath(self.filepath))
         with _Progress(context) as progress:

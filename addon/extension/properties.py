@@ -4,7 +4,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
-from .core import blender_logic as bl
+from facesketch.core import blender_logic as bl
 
 _LABELS = {"meshik": ("MeshIK", "The paper's method: MeshIK over the deformation-gradient PCA"),
            "rbf": ("RBF", "Baseline: RBF deformation of the mean face"),
@@ -27,7 +27,7 @@ _BUNDLED_ITEMS = []  # kept referenced: Blender needs the strings to outlive the
 
 
 def _bundled_items(self, context):
-    from .core import session
+    from facesketch.core import session
 
     _BUNDLED_ITEMS[:] = [(name, name.capitalize(), str(path))
                          for name, path in session.Session.bundled_cs_faces()] \

@@ -3,7 +3,7 @@
 import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
-from .core import blender_logic as bl
+from facesketch.core import blender_logic as bl
 from .properties import _items
 
 ADDON_ID = __package__
@@ -14,8 +14,8 @@ class FaceSketchPreferences(bpy.types.AddonPreferences):
 
     model_path: StringProperty(
         name="Model", subtype='DIR_PATH', default="",
-        description="Folder of the built model (model.fsm). Empty: $FACESKETCH_MODEL, else the "
-                    "model of the checkout the add-on was packaged from")
+        description="Folder of another model bundle (bundle.json). Empty: the model bundled "
+                    "with the extension")
     texture_size: IntProperty(name="Texture size", min=64, max=4096, default=1024,
                               description="Width = height of the synthesised texture")
     default_method: EnumProperty(name="Default method", items=_items(bl.METHODS),
@@ -29,12 +29,34 @@ class FaceSketchPreferences(bpy.types.AddonPreferences):
         col.prop(self, "model_path")
         d = operators.model_dir(context)
         try:
-            f = bl.check_model_dir(d)
-            col.label(text=f"Using {f}", icon='CHECKMARK')
-        except FileNotFoundError:
-            col.label(text=f"No model at {d}: {bl.MODEL_BUILD_HINT}", icon='ERROR')
+            b = bl.check_model_dir(d)
+            col.label(text=f"Using {b.root}", icon='CHECKMARK')
+        except ValueError as exc:
+            for line in _wrap(str(exc)):
+                col.label(text=line, icon='ERROR')
+        problem = native_problem()
+        if problem:
+            for line in _wrap(problem):
+                col.label(text=line, icon='ERROR')
         col.prop(self, "texture_size")
         col.prop(self, "default_method")
+
+
+def _wrap(text: str, width: int = 90) -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, width) or [""]
+
+
+def native_problem() -> str | None:
+    """Why the compiled core cannot load here (wrong Python, missing wheel), or None."""
+    from facesketch.core import native
+
+    try:
+        native.load()
+    except ImportError as exc:
+        return str(exc)
+    return None
 
 
 def get(context=None):

@@ -15,8 +15,8 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import operators as ops
-from .core import blender_logic as bl
-from .core import session as _session
+from facesketch.core import blender_logic as bl
+from facesketch.core import session as _session
 
 _TIMER_SCENE = {"name": None}
 

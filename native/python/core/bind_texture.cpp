@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "bindings.h"
+#include "../bindings.h"
 #include "facesketch/texture/rasterize_uv.h"
 #include "facesketch/texture/resample_texture.h"
 

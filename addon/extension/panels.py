@@ -3,8 +3,8 @@ Export."""
 
 import bpy
 
-from .core import blender_logic as bl
-from .core import session as _session
+from facesketch.core import blender_logic as bl
+from facesketch.core import session as _session
 
 
 class _Panel:
@@ -125,10 +125,20 @@ class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
     def draw(self, context):
         col = self.layout.column(align=True)
         col.label(text="Select the face, then:")
-        col.operator("export_scene.gltf", text="glTF 2.0 (.glb/.gltf)")
-        col.operator("export_scene.fbx", text="FBX (.fbx)")
-        if hasattr(bpy.ops.wm, "obj_export"):
-            col.operator("wm.obj_export", text="Wavefront (.obj)")
+        for idname, text in (("export_scene.gltf", "glTF 2.0 (.glb/.gltf)"),
+                             ("export_scene.fbx", "FBX (.fbx)"),
+                             ("wm.obj_export", "Wavefront (.obj)")):
+            if _operator_exists(idname):  # glTF and FBX are add-ons the user can disable
+                col.operator(idname, text=text)
+
+
+def _operator_exists(idname):
+    module, name = idname.split(".")
+    try:
+        getattr(getattr(bpy.ops, module), name).get_rna_type()
+    except (AttributeError, KeyError):
+        return False
+    return True
 
 
 CLASSES = (FACESKETCH_PT_sketch, FACESKETCH_PT_landmarks, FACESKETCH_PT_descriptors,

@@ -4,7 +4,7 @@
 #include <string>
 #include <vector>
 
-#include "bindings.h"
+#include "../bindings.h"
 #include "facesketch/texture/poisson_blend.h"
 
 namespace facesketch::python {

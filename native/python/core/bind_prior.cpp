@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "bindings.h"
+#include "../bindings.h"
 #include "facesketch/prior/build_statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"

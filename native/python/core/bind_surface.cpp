@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "bindings.h"
+#include "../bindings.h"
 #include "facesketch/surface/deformation_gradient_solver.h"
 #include "facesketch/surface/linear_landmark_fit.h"
 #include "facesketch/surface/rbf_deformation.h"

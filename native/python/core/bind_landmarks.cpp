@@ -1,8 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <optional>
 
-#include "bindings.h"
-#include "facesketch/io/read_image.h"
+#include "../bindings.h"
 #include "facesketch/landmarks/active_shape_model.h"
 #include "facesketch/landmarks/landmark_detector.h"
 #include "facesketch/landmarks/landmark_estimator.h"
@@ -85,15 +84,6 @@ void bind_detector(py::module_& m) {
           },
           py::arg("image"), py::arg("points"),
           "Add a sketch (H by W [by C] float array, 0..1) and its #L by 2 true points (pixels).")
-      .def(
-          "add_file",
-          [](ActiveShapeModelTrainer& t, const std::string& path,
-             const Eigen::Ref<const MatrixXdR>& points) {
-            MatrixXdR p = points;
-            py::gil_scoped_release release;
-            t.add_file(path, p);
-          },
-          py::arg("path"), py::arg("points"), "add() for an image file.")
       .def_property_readonly("size", &ActiveShapeModelTrainer::size, "Examples added so far.")
       .def(
           "finish",
@@ -137,22 +127,6 @@ void bind_detector(py::module_& m) {
           "Detect the landmarks in an H by W [by C] float image (dark lines on light paper). "
           "initial: optional #L by 2 starting points (observed flags mark the valid ones). Raises "
           "ValueError for a blank, mostly dark, too small or too large image.")
-      .def(
-          "detect_file",
-          [](const LandmarkDetector& d, const std::string& path,
-             const std::optional<MatrixXdR>& initial,
-             const std::optional<std::vector<bool>>& observed, int max_iterations,
-             double converged_fraction, double low_confidence_threshold) {
-            const auto o =
-                detector_options(max_iterations, converged_fraction, low_confidence_threshold);
-            py::gil_scoped_release release;
-            const Image img = read_image(path);
-            return run_detector(d, img, initial, observed, o);
-          },
-          py::arg("path"), py::arg("initial") = py::none(), py::arg("observed") = py::none(),
-          py::arg("max_iterations_per_level") = 12, py::arg("converged_fraction") = 0.9,
-          py::arg("low_confidence_threshold") = 0.75,
-          "detect() on an image file read with OpenImageIO (raises Error if unreadable).")
       .def("fit_shape", &LandmarkDetector::fit_shape, py::arg("points"),
            py::arg("weights") = Eigen::VectorXd(),
            "The closest plausible shape (similarity + |b| <= 3 sqrt(lambda)) to #L by 2 points.")

@@ -1,0 +1,136 @@
+"""One reconstruction, landmarks -> 3D landmarks -> surface -> cartoon -> texture (bpy-free).
+
+``run(rec, request)`` is the pipeline the command line and the scripting API (``facesketch.api``)
+share; ``files(result)`` turns its result into the output files of INTERFACE.md (face.obj,
+face.mtl, face_texture.png, landmarks3d.json, report.json).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import images as _images
+from . import landmark_file as _lf
+from . import reconstruct as _reconstruct
+
+
+@dataclass
+class Cartoon:
+    """A cartoon request: a loaded CS-face (cartoon.CsFace), Eq. 5's mode and weight, colour."""
+
+    cs_face: object
+    mode: str = "blend"
+    weight: float = 0.5
+    color: str = "hsv"
+
+    def validate(self) -> None:
+        from . import cartoon
+
+        if self.mode not in cartoon.MODES:
+            raise ValueError(f"unknown cartoon mode {self.mode!r} (expected surface-only or blend)")
+        if self.color not in cartoon.COLORS:
+            raise ValueError(f"unknown cartoon colour {self.color!r} (expected rgb or hsv)")
+        if isinstance(self.weight, bool) or not 0.0 <= float(self.weight) <= 1.0:
+            raise ValueError(f"cartoon weight must be in [0, 1], got {self.weight!r}")
+
+
+@dataclass
+class Request:
+    """What to reconstruct: the landmarks, the user's settings, the outputs wanted."""
+
+    landmarks: _lf.LandmarkFile
+    settings: _reconstruct.Settings = field(default_factory=_reconstruct.Settings)
+    texture_size: int | None = 1024  # None: no texture
+    cartoon: Cartoon | None = None
+
+    def validate(self) -> None:
+        from . import texture
+
+        self.settings.validate()
+        s = self.texture_size
+        if s is not None and (isinstance(s, bool) or not isinstance(s, int)
+                              or not 16 <= s <= texture.MAX_SIZE):
+            raise ValueError(f"texture size must be an integer 16..{texture.MAX_SIZE}, got {s!r}")
+        if self.cartoon is not None:
+            self.cartoon.validate()
+
+
+@dataclass
+class Output:
+    """A reconstruction: the mesh (template topology), its texture and the report."""
+
+    vertices: np.ndarray       # #V by 3 mm (the cartoon's when a cartoon was asked for)
+    triangles: np.ndarray      # #F by 3
+    uv: np.ndarray             # #V by 2
+    landmarks3d: np.ndarray    # 83 by 3 mm
+    texture: np.ndarray | None  # S by S by 3 float32, 0..1 (None without texture)
+    report: dict
+    landmark_names: list[str]
+    observed: np.ndarray       # 83 bools: placed landmarks
+
+
+def run(rec, request: Request) -> Output:
+    """Run the whole pipeline with a loaded Reconstructor. Bad input raises ValueError."""
+    request.validate()
+    settings = request.settings
+    result = rec.reconstruct(request.landmarks, settings)
+    report = dict(result.report)
+    timings = dict(result.timings_ms)
+    vertices = result.vertices
+    cart = request.cartoon
+    if cart is not None:
+        from . import cartoon as _cartoon
+
+        t = time.perf_counter()
+        vertices, cinfo = _cartoon.cartoon_surface(rec, cart.cs_face, result.landmarks3d, cart.mode,
+                                                   cart.weight, settings)
+        cinfo["color"] = cart.color
+        report["cartoon"] = cinfo
+        timings["cartoon_surface"] = round((time.perf_counter() - t) * 1000.0, 3)
+    img = None
+    t = time.perf_counter()
+    if request.texture_size is not None:
+        synth = rec.texture_synthesizer(request.texture_size)
+        img, tinfo = synth.synthesize(result.landmarks3d, settings.gender, settings.ethnicity,
+                                      settings.skin_tone)
+        if cart is not None:
+            img = synth.cartoon_texture(img, cart.cs_face.texture, cart.weight, cart.color)
+            tinfo["cartoon"] = {"base": str(cart.cs_face.texture_path), "color": cart.color,
+                                "human_detail": round(1.0 - cart.weight, 4)}
+        report["texture"] = tinfo
+    timings["texture"] = round((time.perf_counter() - t) * 1000.0, 3)
+    report["timings_ms"] = timings
+    return Output(vertices=np.asarray(vertices), triangles=rec.triangles, uv=rec.uv,
+                  landmarks3d=result.landmarks3d, texture=img, report=report,
+                  landmark_names=list(rec.model.landmark_names),
+                  observed=np.asarray(request.landmarks.observed))
+
+
+def files(out: Output, report_head: dict | None = None) -> dict:
+    """The output files: name -> text, or a callable writing the file at a path."""
+    from . import obj
+
+    result: dict = {}
+    if out.texture is not None:
+        result["face_texture.png"] = lambda path, img=out.texture: _images.write_image(img, path)
+    mtl = None if out.texture is None else "face.mtl"
+    result["face.obj"] = obj.obj_text(out.vertices, out.triangles, out.uv, mtl_name=mtl)
+    if mtl:
+        result["face.mtl"] = obj.mtl_text("face_texture.png")
+    result["landmarks3d.json"] = _reconstruct.dumps(_reconstruct.landmarks3d_json(
+        out.landmarks3d, out.landmark_names, out.observed))
+    report = dict(report_head or {})
+    report.update(out.report)
+    result["report.json"] = _reconstruct.dumps(report)
+    return result
+
+
+def write(out: Output, out_dir: Path | str, report_head: dict | None = None) -> None:
+    """Write the output files into ``out_dir`` (created; every file atomically)."""
+    from . import cli
+
+    cli._write_outputs(Path(out_dir), files(out, report_head))
