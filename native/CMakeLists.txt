@@ -21,3 +21,8 @@ endif()
 if(FACESKETCH_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
+
+# libFuzzer harnesses (clang++ only; tools/fuzz.sh): -DFACESKETCH_FUZZ=ON
+if(FACESKETCH_FUZZ)
+  add_subdirectory(fuzz)
+endif()

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -187,4 +188,73 @@ TEST(StatisticalModel, RejectsInconsistentTrainingSets) {
   t = synthetic();
   t.tones.conservativeResize(3, 3);
   EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
+}
+
+// ModelSections: the parts left out are not decoded (components empty, loaded = false), the rest
+// equals a full load exactly, a group left out can be decoded later, and an unknown group is
+// refused. The checksum still covers the skipped bytes: a corrupted skipped entry is rejected.
+TEST(StatisticalModel, SectionsDecodeOnlyWhatIsAsked) {
+  BuildOptions o;
+  o.min_group_size = 3;  // 24 subjects in 6 groups of 4: every group gets its own α_DG
+  const StatisticalModel m = build_statistical_model(synthetic(), o);
+  const std::string path = temp_path("sections.fsm");
+  save_statistical_model(m, path);
+  const StatisticalModel full = load_statistical_model(path);
+  ASSERT_GE(full.deformation.size(), 2u);
+  const std::string wanted = full.deformation[1].group;
+  ModelSections s;
+  s.all_groups = false;
+  s.groups = {wanted};
+  s.vertex_pca = false;
+  s.detector = false;
+  const StatisticalModel part = load_statistical_model(path, s);
+  ASSERT_EQ(part.deformation.size(), full.deformation.size());
+  for (size_t g = 0; g < full.deformation.size(); ++g) {
+    const DeformationPca& a = full.deformation[g];
+    const DeformationPca& b = part.deformation[g];
+    EXPECT_EQ(a.group, b.group);
+    EXPECT_EQ(a.subjects, b.subjects);
+    EXPECT_EQ(a.stretch.mean, b.stretch.mean);
+    EXPECT_EQ(a.stretch.variances, b.stretch.variances);
+    if (a.group == wanted) {
+      EXPECT_TRUE(b.loaded);
+      EXPECT_EQ(a.stretch.components, b.stretch.components);
+      EXPECT_EQ(a.log_rotation.components, b.log_rotation.components);
+    } else {
+      EXPECT_FALSE(b.loaded);
+      EXPECT_EQ(b.stretch.components.rows(), 0);
+      EXPECT_EQ(b.log_rotation.components.rows(), 0);
+    }
+  }
+  EXPECT_TRUE(full.deformation[0].loaded);
+  EXPECT_EQ(part.vertex_pca.components.rows(), 0);
+  EXPECT_EQ(part.vertex_pca.mean, full.vertex_pca.mean);
+  EXPECT_EQ(part.landmark_pca.components, full.landmark_pca.components);
+  EXPECT_EQ(part.mean_vertices, full.mean_vertices);
+  EXPECT_EQ(part.skin_tone_likelihood, full.skin_tone_likelihood);
+
+  s.groups = {"no_such_group"};
+  EXPECT_THROW(load_statistical_model(path, s), std::invalid_argument);
+
+  // Flip a byte inside a skipped entry's payload (the last group's stretch components): the
+  // partial load must still fail on the checksum.
+  std::vector<char> bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const std::string key = "deformation." + std::to_string(full.deformation.size() - 1) +
+                          ".stretch.components";
+  auto it = std::search(bytes.begin(), bytes.end(), key.begin(), key.end());
+  ASSERT_NE(it, bytes.end());
+  const size_t payload = static_cast<size_t>(it - bytes.begin()) + key.size() + 1 + 16 + 8;
+  ASSERT_LT(payload, bytes.size());
+  bytes[payload] ^= 0x5a;
+  {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  s.groups = {wanted};
+  EXPECT_THROW(load_statistical_model(path, s), Error);
+  std::remove(path.c_str());
 }

@@ -198,3 +198,93 @@ def cold_import(repeat: int = 15, python: str | None = None) -> dict:
 
     return {"import_core_cpu_ms": stats(imp), "process_cpu_ms": stats(proc),
             "baseline_python_numpy_cpu_ms": stats(base), "runs": repeat, "python": python}
+
+
+def _run_measured(cmd: list[str], env: dict) -> tuple[float, float, float]:
+    """(CPU ms, wall ms, peak RSS MiB) of one whole child process (os.wait4's own rusage)."""
+    import os
+    import subprocess
+
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    err = p.stderr.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    wall = (time.perf_counter() - t0) * 1000.0
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}: {err.decode(errors='replace')[-300:]}")
+    return (ru.ru_utime + ru.ru_stime) * 1000.0, wall, ru.ru_maxrss / 1024.0
+
+
+def cold(repeat: int = 7, batch_size: int = 100, model: str | None = None) -> dict:
+    """Cold whole-process costs of the command line (the cold-start issue's goals): CPU, wall
+    and peak memory medians (min, max) of reconstruct (1024² texture), reconstruct --no-texture
+    and detect on the bundled example, beside ``python -c pass``; and the batch throughput per
+    core (one job) with a 512² texture and without."""
+    import json
+    import os
+    import shutil
+    import sys
+
+    from pathlib import Path
+
+    from .paths import REPO_DIR
+
+    example = REPO_DIR / "data" / "example"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    import facesketch
+
+    # The child imports the same facesketch package as this process.
+    env["PYTHONPATH"] = str(Path(facesketch.__path__[0]).parent)
+    cli = [sys.executable, "-m", "facesketch.core.cli"]
+    model_args = ["--model", str(model)] if model else []
+    tmp = Path(tempfile.mkdtemp(prefix="facesketch-bench-"))
+    cases = {
+        "python -c pass": [sys.executable, "-c", "pass"],
+        "reconstruct (1024² texture)": cli + ["reconstruct", str(example / "sketch_landmarks.json"),
+                                               "--out", str(tmp / "r")] + model_args,
+        "reconstruct --no-texture": cli + ["reconstruct", str(example / "sketch_landmarks.json"),
+                                            "--out", str(tmp / "n"), "--no-texture"] + model_args,
+        "detect (1024² sketch)": cli + ["detect", str(example / "sketch.png"), "--out",
+                                        str(tmp / "d.json")] + model_args,
+    }
+    out: dict = {"runs": repeat, "cases": {}}
+    try:
+        for name, cmd in cases.items():
+            _run_measured(cmd, env)  # warm the page cache and the .pyc files
+            rows = [_run_measured(cmd, env) for _ in range(repeat)]
+
+            def st(k):
+                v = [r[k] for r in rows]
+                return {"median": round(statistics.median(v), 1), "min": round(min(v), 1),
+                        "max": round(max(v), 1)}
+
+            out["cases"][name] = {"cpu_ms": st(0), "wall_ms": st(1), "peak_mib": st(2)}
+        base = out["cases"]["python -c pass"]["cpu_ms"]["median"]
+        for c in out["cases"].values():
+            c["cpu_ratio_to_python"] = round(c["cpu_ms"]["median"] / max(base, 1e-9), 1)
+        # Batch throughput: jittered copies of the example's landmarks.
+        doc = json.loads((example / "sketch_landmarks.json").read_text())
+        rng = np.random.default_rng(0)
+        inputs = tmp / "batch_in"
+        inputs.mkdir()
+        for i in range(batch_size):
+            d = {"format": doc["format"], "version": doc["version"],
+                 "image": {"width": doc["image"]["width"], "height": doc["image"]["height"]},
+                 "points": [None if p is None else [p[0] + rng.normal(0, 2), p[1] + rng.normal(0, 2)]
+                            for p in doc["points"]]}
+            (inputs / f"s{i:04d}.json").write_text(json.dumps(d))
+        for label, extra in (("batch, 512² texture", ["--texture-size", "512"]),
+                             ("batch, no texture", ["--no-texture"])):
+            dest = tmp / label.replace(" ", "_").replace(",", "").replace("²", "")
+            cmd = cli + ["reconstruct-batch", str(inputs), "--out", str(dest), "--quiet",
+                         "--jobs", "1"] + extra + model_args
+            cpu, wall, peak = _run_measured(cmd, env)
+            rep = json.loads((dest / "batch_report.json").read_text())
+            out["cases"][label] = {"items": batch_size, "per_second_wall": rep["per_second"],
+                                   "per_second_per_core_cpu": round(batch_size / (cpu / 1000.0), 1),
+                                   "process_cpu_ms": round(cpu, 1), "peak_mib": round(peak, 1)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+

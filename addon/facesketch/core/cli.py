@@ -6,9 +6,17 @@ exit status 2, never a traceback.
 
 from __future__ import annotations
 
+import os
+import sys
+
+if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] in (
+        "reconstruct", "reconstruct-batch", "detect", "info"):
+    # One-shot commands do no large BLAS work, and OpenBLAS's thread pool costs about 70 ms of
+    # CPU when numpy is imported (measured: tools/facesketch bench --cold). Set before numpy.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -180,6 +188,18 @@ def cmd_info(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
 
+    if args.cold:
+        r = bench.cold(repeat=args.repeat if args.repeat != 15 else 7, model=args.model)
+        print(f"cold processes ({r['runs']} runs each, after one warm-up), medians (min..max):")
+        for name, c in r["cases"].items():
+            if "cpu_ms" in c:
+                print(f"  {name:30s} CPU {c['cpu_ms']['median']:7.1f} ms ({c['cpu_ms']['min']:.0f}.."
+                      f"{c['cpu_ms']['max']:.0f}, {c['cpu_ratio_to_python']}x python)  wall "
+                      f"{c['wall_ms']['median']:7.1f} ms  peak {c['peak_mib']['median']:6.1f} MiB")
+            else:
+                print(f"  {name:30s} {c['per_second_per_core_cpu']:6.1f} per second per core (CPU), "
+                      f"{c['per_second_wall']}/s wall, peak {c['peak_mib']} MiB, {c['items']} items")
+        return 0
     if args.cold_import:
         r = bench.cold_import(repeat=args.repeat)
         print(f"cold import of facesketch._core ({r['runs']} fresh processes of {r['python']}), CPU ms:")
@@ -224,10 +244,10 @@ def _write_outputs(out: Path, files: dict) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def cmd_reconstruct(args) -> int:
-    from . import cartoon, landmark_file, pipeline, reconstruct, texture
+def _prepare(args):
+    """Settings, model and cartoon of a reconstruct / reconstruct-batch command line."""
+    from . import cartoon, reconstruct, texture
 
-    t0 = time.perf_counter()
     settings = reconstruct.Settings(gender=args.gender, ethnicity=args.ethnicity,
                                     skin_tone=args.skin_tone, method=args.method,
                                     projection=args.projection)
@@ -246,12 +266,30 @@ def cmd_reconstruct(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"{out}: --out exists and is not a directory")
-    lf = landmark_file.read(args.landmarks)
+    return settings, out
+
+
+def _load(args, settings):
+    from . import cartoon, reconstruct
+
     try:
-        rec = reconstruct.Reconstructor(args.model)
+        # A one-shot run decodes only what this request uses (the group's deformation PCA; the
+        # linear baseline's PCA for --method linear; no detector).
+        rec = reconstruct.Reconstructor(args.model, groups=[settings.group],
+                                        vertex_pca=args.method == "linear", detector=False)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
     cs = cartoon.load_cs_face(args.cartoon, rec.triangles, rec.fs) if args.cartoon else None
+    return rec, cs
+
+
+def cmd_reconstruct(args) -> int:
+    from . import landmark_file, pipeline, reconstruct
+
+    t0 = time.perf_counter()
+    settings, out = _prepare(args)
+    lf = landmark_file.read(args.landmarks)
+    rec, cs = _load(args, settings)
     t_load = time.perf_counter()
     request = pipeline.Request(
         landmarks=lf, settings=settings,
@@ -265,10 +303,68 @@ def cmd_reconstruct(args) -> int:
     head = {"format": "facesketch.report", "version": 1,
             "input": str(Path(args.landmarks).resolve()), "model_file": str(rec.model_file)}
     result.report["timings_ms"] = {"load": round((t_load - t0) * 1000.0, 3),
-                                   **result.report["timings_ms"],
-                                   "total": round((time.perf_counter() - t0) * 1000.0, 3)}
-    _write_outputs(out, pipeline.files(result, head))
+                                   **result.report["timings_ms"]}
+    files = pipeline.files(result, head)
+    report_doc = json.loads(files.pop("report.json"))
+    t_write = time.perf_counter()
+
+    def write_report(path):
+        # Written last, so it can time the other writes and the whole process up to here.
+        tm = report_doc["timings_ms"]
+        tm["write"] = round((time.perf_counter() - t_write) * 1000.0, 3)
+        tm["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
+        report_doc["process"] = process_stats()
+        tm["process"] = report_doc["process"]["wall_ms"]
+        Path(path).write_text(reconstruct.dumps(report_doc), encoding="utf-8")
+
+    files["report.json"] = write_report
+    _write_outputs(out, files)
     return 0
+
+
+def cmd_reconstruct_batch(args) -> int:
+    from . import batch, pipeline
+
+    settings, out = _prepare(args)
+    try:
+        inputs = batch.list_inputs(args.inputs)
+        batch.output_names(inputs)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CliError(str(exc)) from exc
+    if not inputs:
+        raise CliError(f"{args.inputs}: no landmark files")
+    if args.jobs < 1:
+        raise CliError(f"--jobs must be at least 1, got {args.jobs}")
+    rec, cs = _load(args, settings)
+    job = batch.Job(settings, None if args.no_texture else args.texture_size,
+                    pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
+                    if cs is not None else None)
+    report = batch.run(rec, job, inputs, out, jobs=args.jobs, progress=not args.quiet)
+    for r in report["items"]:
+        if r["status"] == "failed":
+            print(f"facesketch: {r['error']}", file=sys.stderr)
+    print(f"{out}: {report['done']} done, {report['skipped']} skipped, {report['failed']} failed "
+          f"in {report['wall_s']:.1f} s ({report['per_second'] or 0:.1f}/s with {args.jobs} job(s))")
+    return 2 if report["failed"] else 0
+
+
+def process_stats() -> dict:
+    """This process so far: wall ms since it started (the interpreter's start-up included), CPU
+    ms (user + system) and peak resident memory (MiB)."""
+    import os
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    wall = None
+    try:  # Linux: the process start time from /proc, in clock ticks since boot
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        start = int(fields[19]) / os.sysconf("SC_CLK_TCK")
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        wall = round((uptime - start) * 1000.0, 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return {"wall_ms": wall, "cpu_ms": round((ru.ru_utime + ru.ru_stime) * 1000.0, 1),
+            "peak_rss_mib": round(ru.ru_maxrss / 1024.0, 1)}
 
 
 def cmd_evaluate(args) -> int:
@@ -330,6 +426,23 @@ def cmd_package_wheels(args) -> int:
     return 0
 
 
+def _reconstruct_options(r) -> None:
+    """The options reconstruct and reconstruct-batch share (INTERFACE.md's words)."""
+    r.add_argument("--model", help="model bundle or model directory (default build/model)")
+    r.add_argument("--gender", default="female", help="female|male (default female)")
+    r.add_argument("--ethnicity", default="european", help="european|african|asian (default european)")
+    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9 (default 0, the lightest)")
+    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean (default meshik, the paper's)")
+    r.add_argument("--projection", default=None, help="perspective|parallel (default: the file's camera)")
+    r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
+    r.add_argument("--texture-size", type=int, default=1024, help="texture width = height (1024)")
+    r.add_argument("--cartoon", default=None, metavar="CSFACE",
+                   help="a CS-face OBJ on the template topology (texture beside it)")
+    r.add_argument("--cartoon-mode", default="blend", help="surface-only|blend (blend)")
+    r.add_argument("--cartoon-weight", type=float, default=0.5, help="0 = human .. 1 = cartoon (0.5)")
+    r.add_argument("--cartoon-color", default="hsv", help="rgb|hsv (hsv keeps the CS-face hue)")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with INTERFACE.md's error contract: one line on stderr, exit status 2."""
 
@@ -365,26 +478,25 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reconstruct", help="sketch landmarks -> textured 3D face")
     r.add_argument("landmarks", help="landmark file (INTERFACE.md)")
     r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--model", help="model directory or file (default build/model)")
-    r.add_argument("--gender", default="female", help="female|male (default female)")
-    r.add_argument("--ethnicity", default="european", help="european|african|asian (default european)")
-    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9 (default 0, the lightest)")
-    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean (default meshik, the paper's)")
-    r.add_argument("--projection", default=None, help="perspective|parallel (default: the file's camera)")
-    r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
-    r.add_argument("--texture-size", type=int, default=1024, help="texture width = height (1024)")
-    r.add_argument("--cartoon", default=None, metavar="CSFACE",
-                   help="a CS-face OBJ on the template topology (texture beside it)")
-    r.add_argument("--cartoon-mode", default="blend", help="surface-only|blend (blend)")
-    r.add_argument("--cartoon-weight", type=float, default=0.5, help="0 = human .. 1 = cartoon (0.5)")
-    r.add_argument("--cartoon-color", default="hsv", help="rgb|hsv (hsv keeps the CS-face hue)")
+    _reconstruct_options(r)
     r.set_defaults(func=cmd_reconstruct)
+    rb = sub.add_parser("reconstruct-batch",
+                        help="many landmark files, one model load: OUT/<name>/ per input")
+    rb.add_argument("inputs", metavar="LIST|DIR",
+                    help="a folder of landmark files (*.json) or a text file listing them")
+    rb.add_argument("--out", required=True, help="output folder (OUT/<name>/ per input)")
+    rb.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
+    rb.add_argument("--quiet", action="store_true", help="no progress bar")
+    _reconstruct_options(rb)
+    rb.set_defaults(func=cmd_reconstruct_batch)
     be = sub.add_parser("bench", help="timing table (medians)")
     be.add_argument("--model", help="model directory or file (default build/model)")
     be.add_argument("--repeat", type=int, default=15, help="runs per timed stage (15)")
     be.add_argument("--no-scaling", action="store_true", help="skip the 8k-vertex template")
     be.add_argument("--build", action="store_true", help="also time build-model from the raw data")
     be.add_argument("--data", help="open data directory for --build")
+    be.add_argument("--cold", action="store_true",
+                    help="whole-process CPU, wall and memory of reconstruct/detect, and batch rates")
     be.add_argument("--cold-import", action="store_true",
                     help="CPU cost of importing facesketch._core in fresh processes")
     be.set_defaults(func=cmd_bench)

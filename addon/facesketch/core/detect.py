@@ -104,7 +104,8 @@ class Detector:
             # A bare model file (model building, tests) or a bundle / a model directory.
             self.model_file = p if p.suffix == ".fsm" and p.is_file() else \
                 _bundle.ModelBundle.open(p).model_file
-        m = statistical_model or self.fs.load_statistical_model(str(self.model_file))
+        m = statistical_model or self.fs.load_statistical_model(
+            str(self.model_file), groups=[], vertex_pca=False, detector=True)
         if not m.has_detector:
             raise DetectorMissing(
                 f"{self.model_file or 'the model'}: the model has no landmark detector; rebuild it "

@@ -26,6 +26,28 @@ def write_obj(path: os.PathLike | str, vertices: np.ndarray, triangles: np.ndarr
     _atomic_write(Path(path), obj_text(vertices, triangles, uv, mtl_name, material, where=str(path)))
 
 
+def _rows(fmt: str, a: np.ndarray) -> str:
+    """``fmt % row`` per row, newline-terminated: the text np.savetxt writes, 10x faster."""
+    if len(a) == 0:
+        return ""
+    return ((fmt + "\n") * len(a)) % tuple(a.ravel().tolist())
+
+
+_STATIC_TEXT: dict = {}
+
+
+def _static_rows(fmt: str, a: np.ndarray) -> str:
+    """_rows() of arrays that repeat across outputs (the template's UVs and triangles), cached
+    by their content."""
+    key = (fmt, a.shape, a.dtype.str, hash(a.tobytes()))
+    text = _STATIC_TEXT.get(key)
+    if text is None:
+        if len(_STATIC_TEXT) > 16:
+            _STATIC_TEXT.clear()
+        text = _STATIC_TEXT[key] = _rows(fmt, a)
+    return text
+
+
 def obj_text(vertices: np.ndarray, triangles: np.ndarray, uv: np.ndarray | None = None,
              mtl_name: str | None = None, material: str = "facesketch_face",
              where: str = "face.obj") -> str:
@@ -41,20 +63,20 @@ def obj_text(vertices: np.ndarray, triangles: np.ndarray, uv: np.ndarray | None 
     buf.write("# FaceSketch face (template topology, mm, +Y up, facing +Z)\n")
     if mtl_name:
         buf.write(f"mtllib {mtl_name}\n")
-    np.savetxt(buf, v, fmt="v %.5f %.5f %.5f")
+    buf.write(_rows("v %.5f %.5f %.5f", v))
     if uv is not None:
         t = np.asarray(uv, np.float64)
         if t.shape != (len(v), 2):
             raise ValueError(f"{path}: uv must be #V by 2")
-        np.savetxt(buf, t, fmt="vt %.6f %.6f")
+        buf.write(_static_rows("vt %.6f %.6f", t))
     if mtl_name:
         buf.write(f"usemtl {material}\n")
     buf.write("s 1\n")
     g = f + 1
     if uv is not None:
-        np.savetxt(buf, np.repeat(g, 2, axis=1), fmt="f %d/%d %d/%d %d/%d")
+        buf.write(_static_rows("f %d/%d %d/%d %d/%d", np.repeat(g, 2, axis=1)))
     else:
-        np.savetxt(buf, g, fmt="f %d %d %d")
+        buf.write(_static_rows("f %d %d %d", g))
     return buf.getvalue()
 
 

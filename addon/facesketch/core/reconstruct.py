@@ -69,10 +69,15 @@ class Result:
 class Reconstructor:
     """The model plus its prepared solvers."""
 
-    def __init__(self, model: str | Path | None = None):
+    def __init__(self, model: str | Path | None = None, groups: list[str] | None = None,
+                 vertex_pca: bool = True, detector: bool = True):
         """``model``: a model bundle, or a model directory holding one (default:
         ``$FACESKETCH_MODEL``, else the checkout's build/model). Raises BundleError (a
-        ValueError) naming the file when it is missing or unusable."""
+        ValueError) naming the file when it is missing or unusable.
+
+        ``groups`` (None: all), ``vertex_pca`` and ``detector`` say which large parts of the
+        model to decode now (a one-shot command knows its request); anything left out is
+        decoded from the file on first use."""
         t0 = time.perf_counter()
         self.fs = _native.load()
         self.bundle = _bundle.ModelBundle.open(_bundle.resolve(model))
@@ -80,7 +85,8 @@ class Reconstructor:
         self.model_file = f
         #: The build directory (dataset, evaluation data) when the bundle sits in one.
         self.model_dir = self.bundle.build_dir or self.bundle.root
-        self.model = self.fs.load_statistical_model(str(f))
+        self.model = self.fs.load_statistical_model(str(f), groups=groups, vertex_pca=vertex_pca,
+                                                    detector=detector)
         m = self.model
         self.mean = np.asarray(m.mean_vertices)
         self.triangles = np.asarray(m.triangles)
@@ -126,9 +132,29 @@ class Reconstructor:
             return settings.group, False
         return "all", True
 
+    def deformation(self, group: str):
+        """The group's deformation PCA, its components decoded from the file if the load left
+        them out."""
+        d = self._groups[group]
+        if not d.loaded:
+            part = self.fs.load_statistical_model(str(self.model_file), groups=[group],
+                                                  vertex_pca=False, detector=False)
+            d = self._groups[group] = next(x for x in part.deformation if x.group == group)
+        return d
+
+    def vertex_pca(self):
+        """The vertex PCA of the linear baseline (decoded on first use if the load left it out)."""
+        if getattr(self, "_vertex_pca", None) is None:
+            p = self.model.vertex_pca
+            if p.num_components == 0 and p.dimension > 0 and len(p.variances) > 0:
+                p = self.fs.load_statistical_model(str(self.model_file), groups=[],
+                                                   detector=False).vertex_pca
+            self._vertex_pca = p
+        return self._vertex_pca
+
     def examples(self, group: str):
         if group not in self._examples:
-            self._examples[group] = self.solver.prepare(self.fs.eigen_surfaces(self._groups[group]))
+            self._examples[group] = self.solver.prepare(self.fs.eigen_surfaces(self.deformation(group)))
         return self._examples[group]
 
     def surface(self, landmarks: np.ndarray, method: str, settings: Settings) -> tuple[np.ndarray, dict]:
@@ -143,9 +169,9 @@ class Reconstructor:
                         eigen_surfaces=self.examples(group).count)
             return np.asarray(r.vertices), info
         if method == "linear":
-            v = fs.linear_landmark_fit(self.model.vertex_pca, self.landmark_vertices, landmarks,
+            v = fs.linear_landmark_fit(self.vertex_pca(), self.landmark_vertices, landmarks,
                                        LINEAR_NOISE_MM2)
-            info["vertex_pca_components"] = self.model.vertex_pca.num_components
+            info["vertex_pca_components"] = self.vertex_pca().num_components
             return np.asarray(v), info
         # mean and rbf start from the mean face similarity-aligned to the landmarks.
         t = fs.similarity_transform(self.mean[self.landmark_vertices], landmarks, True)

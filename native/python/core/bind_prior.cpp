@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include <optional>
 #include "../bindings.h"
 #include "facesketch/prior/build_statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
@@ -113,7 +114,9 @@ void bind_prior(py::module_& m) {
       .def_readonly("group", &DeformationPca::group)
       .def_readonly("subjects", &DeformationPca::subjects)
       .def_readonly("log_rotation", &DeformationPca::log_rotation)
-      .def_readonly("stretch", &DeformationPca::stretch);
+      .def_readonly("stretch", &DeformationPca::stretch)
+      .def_readonly("loaded", &DeformationPca::loaded,
+                    "False when the load left the components out (ModelSections)");
   py::class_<LandmarkRegion>(m, "LandmarkRegion", "A texture region's landmarks and their PCA.")
       .def_readonly("name", &LandmarkRegion::name)
       .def_readonly("landmarks", &LandmarkRegion::landmarks)
@@ -164,12 +167,22 @@ void bind_prior(py::module_& m) {
   m.attr("MODEL_FORMAT_VERSION") = StatisticalModel::kFormatVersion;
   m.def(
       "load_statistical_model",
-      [](const std::string& path) {
+      [](const std::string& path, std::optional<std::vector<std::string>> groups, bool vertex_pca,
+         bool detector) {
+        ModelSections sections;
+        sections.all_groups = !groups.has_value();
+        if (groups) sections.groups = *groups;
+        sections.vertex_pca = vertex_pca;
+        sections.detector = detector;
         py::gil_scoped_release release;
-        return load_statistical_model(path);
+        return load_statistical_model(path, sections);
       },
-      py::arg("path"),
-      "Read a model file; raises Error for a missing, truncated, corrupted or other-version file.");
+      py::arg("path"), py::arg("groups") = py::none(), py::arg("vertex_pca") = true,
+      py::arg("detector") = true,
+      "Read a model file; raises Error for a missing, truncated, corrupted or other-version file. "
+      "groups: the deformation groups whose components to decode (None: all; the others keep "
+      "their means and variances, loaded=False); vertex_pca / detector: decode those too. The "
+      "file is read through once either way (its checksum covers every byte).");
 
   m.def(
       "build_statistical_model",

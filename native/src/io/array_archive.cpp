@@ -1,12 +1,14 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "facesketch/io/array_archive.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #ifdef __linux__
 #include <sys/mman.h>
 #endif
 #include <fstream>
+#include <set>
 #include <vector>
 
 #include "facesketch/error.h"
@@ -94,14 +96,37 @@ class StreamReader {
       throw Error(path_ + ": truncated model file (needs " + std::to_string(n) + " more bytes at " +
                   std::to_string(pos_) + ", file has " + std::to_string(size_) + ")");
   }
+  /// Read and hash n bytes without keeping them (in word-aligned chunks, so the hash equals
+  /// that of one copy() of the n bytes).
+  void skip(std::uint64_t n) {
+    if (n > remaining()) copy(nullptr, n);  // throws "truncated"
+    constexpr std::uint64_t kChunk = 1u << 20;
+    std::vector<char> buf(static_cast<size_t>(std::min(n, kChunk)));
+    while (n > 0) {
+      const std::uint64_t k = std::min(n, kChunk);
+      copy(buf.data(), k);
+      n -= k;
+    }
+  }
+  /// Move n bytes on without reading or hashing them (header scans only).
+  void seek_over(std::uint64_t n) {
+    if (n > remaining()) throw Error(path_ + ": truncated model file");
+    in_.seekg(static_cast<std::streamoff>(n), std::ios::cur);
+    if (!in_) throw Error(path_ + ": read error");
+    pos_ += n;
+  }
   template <typename T>
   T pod() {
     T v;
     copy(&v, sizeof(T));
     return v;
   }
-  std::string str() {
+  /// A uint32 length + that many bytes; `what` names it when it is longer than `max_length`.
+  std::string str(std::uint32_t max_length = 0xffffffffu, const char* what = "string") {
     const auto n = pod<std::uint32_t>();
+    if (n > max_length)
+      throw Error(path_ + ": corrupted model file (" + what + " of " + std::to_string(n) +
+                  " bytes, at most " + std::to_string(max_length) + ")");
     if (n > remaining()) throw Error(path_ + ": truncated model file");
     std::string s(n, '\0');
     copy(s.data(), n);
@@ -114,6 +139,36 @@ class StreamReader {
   std::uint64_t size_ = 0, pos_ = 0;
   std::uint64_t hash_ = kFnvOffset;
 };
+
+// Limits of a well-formed file, checked before anything is allocated: no crafted header makes
+// the loader allocate more than the file holds.
+constexpr std::uint32_t kMaxKindLength = 256;
+constexpr std::uint32_t kMaxNameLength = 1024;
+// name length + type + rows + cols: the fewest bytes an entry takes
+constexpr std::uint64_t kMinEntryBytes = sizeof(std::uint32_t) + 1 + 2 * sizeof(std::uint64_t);
+constexpr std::uint64_t kMaxDimension = 0x7fffffff;  // Eigen indices and int casts downstream
+
+/// Validates one entry header against the `left` payload bytes (those before the checksum): a
+/// known type, rows and cols at most 2^31 - 1, a bytes entry (type 3) of `rows` bytes with
+/// cols = 1, and rows·cols·element size (computed without overflow) at most `left`.
+void check_entry_header(const std::string& path, const std::string& name, std::uint8_t type,
+                        std::uint64_t rows, std::uint64_t cols, std::uint64_t left) {
+  const std::string entry = "entry '" + name + "'";
+  if (type < 1 || type > 3)
+    throw Error(path + ": corrupted model file (" + entry + " has unknown type " +
+                std::to_string(type) + ")");
+  const std::string shape = std::to_string(rows) + "x" + std::to_string(cols);
+  if (rows > kMaxDimension || cols > kMaxDimension)
+    throw Error(path + ": corrupted model file (" + entry + " of " + shape +
+                ": a dimension exceeds 2^31 - 1)");
+  if (type == 3 && cols != 1)
+    throw Error(path + ": corrupted model file (" + entry + " is a byte string of " + shape +
+                ", expected " + std::to_string(rows) + "x1)");
+  const std::uint64_t elem = type == 1 ? sizeof(double) : type == 2 ? sizeof(int) : 1;
+  if (rows != 0 && cols > left / elem / rows)
+    throw Error(path + ": truncated or corrupted model file (" + entry + " of " + shape +
+                " does not fit in the " + std::to_string(left) + " bytes left)");
+}
 
 }  // namespace
 
@@ -200,6 +255,31 @@ void ArrayArchive::save(const std::string& path, const std::string& kind,
   }
 }
 
+std::string ArrayArchive::peek_string(const std::string& path, const std::string& name) {
+  StreamReader r(path);
+  char magic[sizeof(kMagic)];
+  if (!r.try_copy(magic, sizeof(kMagic)) || std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)
+    throw Error(path + ": not a FaceSketch model file (bad magic)");
+  r.pod<std::uint32_t>();
+  r.str(kMaxKindLength, "kind string");
+  const auto count = r.pod<std::uint64_t>();
+  for (std::uint64_t e = 0; e < count; ++e) {
+    const std::string entry = r.str(kMaxNameLength, "entry name");
+    const auto type = r.pod<std::uint8_t>();
+    const auto rows = r.pod<std::uint64_t>();
+    const auto cols = r.pod<std::uint64_t>();
+    const std::uint64_t elem = type == 1 ? sizeof(double) : type == 2 ? sizeof(int) : 1;
+    check_entry_header(path, entry, type, rows, cols, r.remaining());
+    if (entry == name && type == 3) {
+      std::string s(rows, '\0');
+      r.copy(s.data(), rows);
+      return s;
+    }
+    r.seek_over(rows * cols * elem);
+  }
+  throw Error(path + ": model file has no string '" + name + "'");
+}
+
 std::uint32_t ArrayArchive::peek_version(const std::string& path) {
   StreamReader r(path);
   char magic[sizeof(kMagic)];
@@ -210,6 +290,12 @@ std::uint32_t ArrayArchive::peek_version(const std::string& path) {
 
 ArrayArchive ArrayArchive::load(const std::string& path, const std::string& kind,
                                 std::uint32_t version) {
+  return load(path, kind, version, nullptr);
+}
+
+ArrayArchive ArrayArchive::load(const std::string& path, const std::string& kind,
+                                std::uint32_t version,
+                                const std::function<bool(const std::string& name)>& skip) {
   // Streamed: every payload is read straight into its matrix (no whole-file buffer), and the
   // hash is updated over the bytes as they arrive.
   StreamReader r(path);
@@ -217,7 +303,7 @@ ArrayArchive ArrayArchive::load(const std::string& path, const std::string& kind
   if (!r.try_copy(magic, sizeof(kMagic)) || std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)
     throw Error(path + ": not a FaceSketch model file (bad magic)");
   const auto file_version = r.pod<std::uint32_t>();
-  const std::string file_kind = r.str();
+  const std::string file_kind = r.str(kMaxKindLength, "kind string");
   if (file_kind != kind)
     throw Error(path + ": is a '" + file_kind + "' file, expected '" + kind + "'");
   if (file_version != version)
@@ -225,19 +311,23 @@ ArrayArchive ArrayArchive::load(const std::string& path, const std::string& kind
                 " is not supported (this FaceSketch reads version " + std::to_string(version) +
                 "); rebuild it with `tools/facesketch build-model`");
   const auto count = r.pod<std::uint64_t>();
+  if (count > r.remaining() / kMinEntryBytes)
+    throw Error(path + ": truncated or corrupted model file (" + std::to_string(count) +
+                " entries cannot fit in the " + std::to_string(r.remaining()) + " bytes left)");
   ArrayArchive a;
+  std::set<std::string> names;
   for (std::uint64_t e = 0; e < count; ++e) {
-    const std::string name = r.str();
+    const std::string name = r.str(kMaxNameLength, "entry name");
+    if (!names.insert(name).second)
+      throw Error(path + ": corrupted model file (duplicate entry '" + name + "')");
     const auto type = r.pod<std::uint8_t>();
     const auto rows = r.pod<std::uint64_t>();
     const auto cols = r.pod<std::uint64_t>();
     const std::uint64_t elem = type == 1 ? sizeof(double) : type == 2 ? sizeof(int) : 1;
-    if (rows > (1ULL << 40) || cols > (1ULL << 40) || (rows && cols > (1ULL << 40) / rows) ||
-        rows * cols * elem > r.remaining())
-      throw Error(path + ": truncated or corrupted model file (entry '" + name + "' of " +
-                  std::to_string(rows) + "x" + std::to_string(cols) + " does not fit in the " +
-                  std::to_string(r.remaining()) + " bytes left)");
-    if (type == 1) {
+    check_entry_header(path, name, type, rows, cols, r.remaining() > 8 ? r.remaining() - 8 : 0);
+    if (type >= 1 && type <= 3 && skip && skip(name)) {
+      r.skip(rows * cols * elem);
+    } else if (type == 1) {
       MatrixXdR m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
       advise_huge_pages(m.data(), sizeof(double) * rows * cols);
       r.copy(m.data(), sizeof(double) * rows * cols);

@@ -10,6 +10,7 @@
 #include "asm_common.h"
 #include "facesketch/error.h"
 #include "facesketch/landmarks/procrustes_2d.h"
+#include "facesketch/prior/model_validation.h"
 
 namespace facesketch {
 
@@ -202,6 +203,68 @@ Eigen::VectorXd vector_of(const MatrixXdR& m) {
 
 }  // namespace
 
+void validate_active_shape_model(const ActiveShapeModel& m, const std::string& section) {
+  auto fail = [&](const std::string& what) { throw Error("section " + section + ": " + what); };
+  auto shape = [](Eigen::Index r, Eigen::Index c) {
+    return std::to_string(r) + "x" + std::to_string(c);
+  };
+  try {
+    check_options(m.options);
+  } catch (const std::invalid_argument& e) {
+    fail(e.what());
+  }
+  if (m.num_training_images < 10)
+    fail("trained on " + std::to_string(m.num_training_images) + " images (expected >= 10)");
+  const Eigen::Index l = m.neighbours.rows();
+  if (l < 3 || m.neighbours.cols() != 2)
+    fail("neighbours is " + shape(l, m.neighbours.cols()) + " (expected #L by 2, #L >= 3)");
+  for (Eigen::Index i = 0; i < l; ++i)
+    for (int j = 0; j < 2; ++j)
+      if (m.neighbours(i, j) < 0 || m.neighbours(i, j) >= l)
+        fail("neighbour " + std::to_string(j) + " of landmark " + std::to_string(i) + " is " +
+             std::to_string(m.neighbours(i, j)) + " (expected 0.." + std::to_string(l - 1) + ")");
+  validate_pca(m.shape, 2 * l, section + ".shape", m.num_training_images - 1);
+  if (m.shape.num_components() < 1) fail("the shape model has no components");
+  const double size = m.canonical_image_size(), reach = 1000.0 * size;
+  if (!(m.pose_scale > 0 && m.pose_scale <= reach) || !std::isfinite(m.pose_rotation) ||
+      !(std::abs(m.pose_translation.x()) <= reach) || !(std::abs(m.pose_translation.y()) <= reach))
+    fail("pose (" + std::to_string(m.pose_scale) + ", " + std::to_string(m.pose_rotation) + ", " +
+         std::to_string(m.pose_translation.x()) + ", " + std::to_string(m.pose_translation.y()) +
+         ") is not a pose in the canonical frame");
+  if (!(m.box_aspect > 0.1 && m.box_aspect < 10))
+    fail("box_aspect is " + std::to_string(m.box_aspect) + " (expected 0.1..10)");
+  if (m.ink_hit_rate.size() != l)
+    fail("ink_hit_rate has " + std::to_string(m.ink_hit_rate.size()) + " values (expected " +
+         std::to_string(l) + ")");
+  if (!(m.ink_hit_rate.array() >= 0).all() || !(m.ink_hit_rate.array() <= 1 + 1e-9).all())
+    fail("ink_hit_rate has a value outside [0, 1]");
+  const int levels = m.options.levels, p = m.profile_length();
+  if (static_cast<int>(m.profile_mean.size()) != levels ||
+      static_cast<int>(m.profile_inverse.size()) != levels ||
+      static_cast<int>(m.profile_cost_p90.size()) != levels)
+    fail("profile models for " + std::to_string(m.profile_mean.size()) + " levels (expected " +
+         std::to_string(levels) + ")");
+  for (int lv = 0; lv < levels; ++lv) {
+    const std::string s = std::to_string(lv);
+    const MatrixXdR& mu = m.profile_mean[lv];
+    const MatrixXdR& inv = m.profile_inverse[lv];
+    const Eigen::VectorXd& p90 = m.profile_cost_p90[lv];
+    if (mu.rows() != l || mu.cols() != p)
+      fail("profile_mean." + s + " is " + shape(mu.rows(), mu.cols()) + " (expected " +
+           shape(l, p) + ")");
+    if (inv.rows() != l * p || inv.cols() != p)
+      fail("profile_inverse." + s + " is " + shape(inv.rows(), inv.cols()) + " (expected " +
+           shape(l * p, p) + ")");
+    if (p90.size() != l)
+      fail("profile_cost_p90." + s + " has " + std::to_string(p90.size()) + " values (expected " +
+           std::to_string(l) + ")");
+    if (!mu.allFinite() || !inv.allFinite())
+      fail("the profile model of level " + s + " has a non-finite value");
+    if (!(p90.array() > 0).all() || !p90.allFinite())
+      fail("profile_cost_p90." + s + " has a value that is not finite and > 0");
+  }
+}
+
 void put_active_shape_model(ArrayArchive& ar, const std::string& pre, const ActiveShapeModel& m) {
   MatrixXiR header(1, 6);
   header << static_cast<int>(ActiveShapeModel::kFormatVersion), m.options.levels,
@@ -235,59 +298,68 @@ void put_active_shape_model(ArrayArchive& ar, const std::string& pre, const Acti
 }
 
 ActiveShapeModel get_active_shape_model(const ArrayArchive& ar, const std::string& pre) {
-  ActiveShapeModel m;
+  const std::string section =
+      !pre.empty() && pre.back() == '.' ? pre.substr(0, pre.size() - 1) : pre;
+  // entry shapes first, so every read below is in bounds
+  validate_int_vector_entry(ar, pre + "header", section, 6);
   const MatrixXiR& h = ar.int_matrix(pre + "header");
-  if (h.size() != 6) throw Error("detector section: malformed header '" + pre + "header'");
   if (h(0, 0) != static_cast<int>(ActiveShapeModel::kFormatVersion))
-    throw Error("detector section has version " + std::to_string(h(0, 0)) +
+    throw Error("section " + section + ": detector version " + std::to_string(h(0, 0)) +
                 ", this FaceSketch reads version " +
                 std::to_string(ActiveShapeModel::kFormatVersion) +
                 ": rebuild the model with tools/facesketch build-model");
+  ActiveShapeModel m;
   m.options.levels = h(0, 1);
   m.options.profile_half_length = h(0, 2);
   m.options.search_half_length = h(0, 3);
   m.options.max_shape_components = h(0, 4);
   m.num_training_images = h(0, 5);
+  validate_vector_entry(ar, pre + "options", section, 4);
   const MatrixXdR& o = ar.matrix(pre + "options");
-  if (o.size() != 4) throw Error("detector section: malformed '" + pre + "options'");
   m.options.canonical_face_size = o(0, 0);
   m.options.blur_sigma = o(0, 1);
   m.options.min_explained_variance = o(0, 2);
   m.options.covariance_regularization = o(0, 3);
   try {
-    check_options(m.options);
+    check_options(m.options);  // before levels is used to name the profile entries
   } catch (const std::invalid_argument& e) {
-    throw Error(std::string("detector section: ") + e.what());
+    throw Error("section " + section + ": " + e.what());
   }
+  validate_pca_entries(ar, pre + "shape");
+  validate_vector_entry(ar, pre + "pose", section, 4);
+  validate_vector_entry(ar, pre + "ink_hit_rate", section);
+  validate_scalar_entry(ar, pre + "box_aspect", section);
+  if (!ar.has(pre + "neighbours"))
+    throw Error("section " + section + ": neighbours is missing (expected an int32 #L by 2 array)");
+  for (int lv = 0; lv < m.options.levels; ++lv) {
+    const std::string s = std::to_string(lv);
+    validate_matrix_entry(ar, pre + "profile_mean." + s, section);
+    validate_matrix_entry(ar, pre + "profile_inverse." + s, section);
+    validate_vector_entry(ar, pre + "profile_cost_p90." + s, section);
+  }
+  try {
+    m.neighbours = ar.int_matrix(pre + "neighbours");
+  } catch (const Error&) {
+    throw Error("section " + section + ": neighbours is not an int32 array");
+  }
+
   m.shape.mean = vector_of(ar.matrix(pre + "shape.mean"));
   m.shape.components = ar.matrix(pre + "shape.components");
   m.shape.variances = vector_of(ar.matrix(pre + "shape.variances"));
   m.shape.total_variance = ar.matrix(pre + "shape.total_variance")(0, 0);
-  m.neighbours = ar.int_matrix(pre + "neighbours");
   const MatrixXdR& pose = ar.matrix(pre + "pose");
-  if (pose.size() != 4) throw Error("detector section: malformed '" + pre + "pose'");
   m.pose_scale = pose(0, 0);
   m.pose_rotation = pose(0, 1);
   m.pose_translation = {pose(0, 2), pose(0, 3)};
   m.ink_hit_rate = vector_of(ar.matrix(pre + "ink_hit_rate"));
   m.box_aspect = ar.matrix(pre + "box_aspect")(0, 0);
-  if (!(m.box_aspect > 0.1 && m.box_aspect < 10))
-    throw Error("detector section: implausible ink box aspect " + std::to_string(m.box_aspect));
-  const int l = static_cast<int>(m.neighbours.rows()), p = m.profile_length();
-  if (m.neighbours.cols() != 2 || m.shape.mean.size() != 2 * l ||
-      m.shape.components.cols() != 2 * l || m.shape.variances.size() != m.shape.components.rows() ||
-      m.ink_hit_rate.size() != l)
-    throw Error("detector section: inconsistent shape model sizes");
   for (int lv = 0; lv < m.options.levels; ++lv) {
     const std::string s = std::to_string(lv);
     m.profile_mean.push_back(ar.matrix(pre + "profile_mean." + s));
     m.profile_inverse.push_back(ar.matrix(pre + "profile_inverse." + s));
     m.profile_cost_p90.push_back(vector_of(ar.matrix(pre + "profile_cost_p90." + s)));
-    if (m.profile_mean.back().rows() != l || m.profile_mean.back().cols() != p ||
-        m.profile_inverse.back().rows() != l * p || m.profile_inverse.back().cols() != p ||
-        m.profile_cost_p90.back().size() != l)
-      throw Error("detector section: inconsistent profile model at level " + s);
   }
+  validate_active_shape_model(m, section);
   return m;
 }
 

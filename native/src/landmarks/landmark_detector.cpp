@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "asm_common.h"
+#include "facesketch/error.h"
 #include "facesketch/landmarks/procrustes_2d.h"
 
 namespace facesketch {
@@ -198,6 +199,11 @@ LandmarkDetector::LandmarkDetector(const ActiveShapeModel& model) : model_(model
         "LandmarkDetector: the model has no trained detector (build the model with sketches)");
   if (model_.profile_length() > 64)
     throw std::invalid_argument("LandmarkDetector: profiles longer than 64 samples");
+  try {  // neighbour indices, array shapes, finiteness: the search indexes with all of them
+    validate_active_shape_model(model_, "detector");
+  } catch (const Error& e) {
+    throw std::invalid_argument(std::string("LandmarkDetector: ") + e.what());
+  }
 }
 
 LandmarkDetection LandmarkDetector::detect(const Image& sketch,

@@ -1,10 +1,15 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "facesketch/prior/statistical_model.h"
 
+#include <algorithm>
+#include <cstring>
+#include <functional>
 #include <sstream>
+#include <stdexcept>
 
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
+#include "facesketch/prior/model_validation.h"
 
 namespace facesketch {
 namespace {
@@ -48,6 +53,7 @@ void put_pca(ArrayArchive& a, const std::string& p, const Pca& pca) {
 }
 
 Pca get_pca(ArrayArchive& a, const std::string& p) {
+  validate_pca_entries(a, p);
   Pca pca;
   pca.mean = vec(a.matrix(p + ".mean"));
   pca.components = a.take_matrix(p + ".components");
@@ -61,6 +67,11 @@ Pca get_pca(ArrayArchive& a, const std::string& p) {
 }  // namespace
 
 void save_statistical_model(const StatisticalModel& m, const std::string& path) {
+  try {
+    validate_statistical_model(m);  // never write a file that would not load
+  } catch (const Error& e) {
+    throw std::invalid_argument(path + ": not saved, the model is invalid: " + e.what());
+  }
   ArrayArchive a;
   a.put("template.mean_vertices", m.mean_vertices);
   a.put("template.triangles", m.triangles);
@@ -101,8 +112,58 @@ void save_statistical_model(const StatisticalModel& m, const std::string& path) 
 }
 
 StatisticalModel load_statistical_model(const std::string& path) {
-  ArrayArchive a =
-      ArrayArchive::load(path, StatisticalModel::kKind, StatisticalModel::kFormatVersion);
+  return load_statistical_model(path, ModelSections());
+}
+
+namespace {
+
+/// The archive entries `sections` leaves out: deformation groups' components by index (the
+/// group names come from a header scan), the vertex PCA's components, the detector.
+std::function<bool(const std::string&)> skipped_entries(const std::string& path,
+                                                        const ModelSections& sections) {
+  std::vector<std::string> skip_prefixes;
+  if (!sections.all_groups) {
+    const auto names = split(ArrayArchive::peek_string(path, "deformation.groups"));
+    for (const auto& g : sections.groups)
+      if (std::find(names.begin(), names.end(), g) == names.end())
+        throw std::invalid_argument(path + ": the model has no deformation group '" + g + "'");
+    for (size_t i = 0; i < names.size(); ++i)
+      if (std::find(sections.groups.begin(), sections.groups.end(), names[i]) ==
+          sections.groups.end())
+        skip_prefixes.push_back("deformation." + std::to_string(i) + ".");
+  }
+  const bool vertex_pca = sections.vertex_pca, detector = sections.detector;
+  return [skip_prefixes, vertex_pca, detector](const std::string& name) {
+    if (!detector && name.rfind("detector.", 0) == 0) return true;
+    if (!vertex_pca && name == "vertex_pca.components") return true;
+    const auto ends_with = [&](const char* suffix) {
+      const size_t n = std::strlen(suffix);
+      return name.size() >= n && name.compare(name.size() - n, n, suffix) == 0;
+    };
+    if (!ends_with(".components")) return false;
+    for (const auto& p : skip_prefixes)
+      if (name.rfind(p, 0) == 0) return true;
+    return false;
+  };
+}
+
+/// A PCA whose components were skipped: mean, variances and total variance only.
+Pca get_pca_without_components(ArrayArchive& a, const std::string& p) {
+  validate_pca_entries(a, p, /*components=*/false);
+  Pca pca;
+  pca.mean = vec(a.matrix(p + ".mean"));
+  pca.variances = vec(a.matrix(p + ".variances"));
+  pca.total_variance = a.matrix(p + ".total_variance")(0, 0);
+  pca.components.resize(0, pca.mean.size());
+  return pca;
+}
+
+}  // namespace
+
+StatisticalModel load_statistical_model(const std::string& path, const ModelSections& sections) {
+  ArrayArchive a = ArrayArchive::load(path, StatisticalModel::kKind,
+                                      StatisticalModel::kFormatVersion,
+                                      skipped_entries(path, sections));
   StatisticalModel m;
   try {
     m.mean_vertices = a.matrix("template.mean_vertices");
@@ -125,15 +186,19 @@ StatisticalModel load_statistical_model(const std::string& path) {
       reg.pca = get_pca(a, p + ".pca");
       m.regions.push_back(std::move(reg));
     }
-    m.vertex_pca = get_pca(a, "vertex_pca");
+    m.vertex_pca = a.has("vertex_pca.components") ? get_pca(a, "vertex_pca")
+                                                  : get_pca_without_components(a, "vertex_pca");
     const auto groups = split(a.string("deformation.groups"));
     for (size_t g = 0; g < groups.size(); ++g) {
       const std::string p = "deformation." + std::to_string(g);
       DeformationPca d;
       d.group = groups[g];
       d.subjects = ints(a.int_matrix(p + ".subjects"));
-      d.log_rotation = get_pca(a, p + ".log_rotation");
-      d.stretch = get_pca(a, p + ".stretch");
+      d.loaded = a.has(p + ".stretch.components");
+      d.log_rotation = d.loaded ? get_pca(a, p + ".log_rotation")
+                                : get_pca_without_components(a, p + ".log_rotation");
+      d.stretch = d.loaded ? get_pca(a, p + ".stretch")
+                           : get_pca_without_components(a, p + ".stretch");
       m.deformation.push_back(std::move(d));
     }
     m.skin_tones.weights = vec(a.matrix("skin_tones.weights"));
@@ -142,17 +207,10 @@ StatisticalModel load_statistical_model(const std::string& path) {
     m.skin_tone_likelihood = a.matrix("skin_tones.likelihood");
     m.metadata_json = a.string("metadata");
     if (a.has("detector.header")) m.detector = get_active_shape_model(a, "detector.");
+    validate_statistical_model(m, /*partial=*/!sections.all_groups || !sections.vertex_pca);
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  const Eigen::Index nv = m.mean_vertices.rows();
-  if (m.mean_vertices.cols() != 3 || m.uv.rows() != nv || m.triangles.cols() != 3 ||
-      (m.triangles.size() && (m.triangles.minCoeff() < 0 || m.triangles.maxCoeff() >= nv)))
-    throw Error(path + ": inconsistent template arrays");
-  for (int v : m.landmark_vertices)
-    if (v < 0 || v >= nv) throw Error(path + ": landmark vertex out of range");
-  if (m.landmark_names.size() != m.landmark_vertices.size())
-    throw Error(path + ": landmark names do not match the landmark vertices");
   return m;
 }
 

@@ -2,6 +2,7 @@
 #include "facesketch/texture/poisson_blend.h"
 
 #include <Eigen/Core>
+#include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
@@ -10,6 +11,7 @@
 #include <string>
 
 #include "facesketch/error.h"
+#include "facesketch/texture/rasterize_uv.h"
 
 namespace facesketch {
 
@@ -17,6 +19,10 @@ namespace {
 
 // Weight of the (f_p − g_p)² term that makes components without a Dirichlet neighbour regular.
 constexpr double kIsolatedWeight = 1e-8;
+
+using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+using Permutation = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>;
+using Rows = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 void check_image(const Image& img, const char* name) {
   if (img.width < 0 || img.height < 0 || (!img.empty() && img.channels <= 0))
@@ -31,59 +37,88 @@ void check_finite(float v) {
     throw std::invalid_argument("poisson_blend: non-finite value in a texel the solve reads");
 }
 
+// x ← L⁻¹ x, x ← D⁻¹ x, x ← L⁻ᵀ x for the unit lower L (strictly lower entries stored by
+// column) and diagonal D of a SimplicialLDLT, on all channels of the row-major n by nc x at once.
+// Per channel the operations and their order are exactly those of Eigen's sparse triangular
+// solves in SimplicialLDLT::solve (one column at a time), so the result is bit-identical; only the
+// traversal of L is shared by the channels.
+void ldlt_solve_in_place(const SparseMatrix& L, const Eigen::VectorXd& D, Rows& x) {
+  const int n = static_cast<int>(L.cols()), nc = static_cast<int>(x.cols());
+  double* X = x.data();
+  std::vector<double> t(nc);
+  for (int i = 0; i < n; ++i) {
+    std::copy(X + static_cast<size_t>(i) * nc, X + static_cast<size_t>(i + 1) * nc, t.begin());
+    for (SparseMatrix::InnerIterator it(L, i); it; ++it) {
+      if (it.index() <= i) continue;
+      double* xk = X + static_cast<size_t>(it.index()) * nc;
+      for (int c = 0; c < nc; ++c)
+        if (t[c] != 0.0) xk[c] -= t[c] * it.value();  // as Eigen: a zero entry updates nothing
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    const double inv = 1.0 / D[i];
+    for (int c = 0; c < nc; ++c) X[static_cast<size_t>(i) * nc + c] = inv * X[static_cast<size_t>(i) * nc + c];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double* xi = X + static_cast<size_t>(i) * nc;
+    std::copy(xi, xi + nc, t.begin());
+    for (SparseMatrix::InnerIterator it(L, i); it; ++it) {
+      if (it.index() <= i) continue;
+      const double* xk = X + static_cast<size_t>(it.index()) * nc;
+      for (int c = 0; c < nc; ++c) t[c] -= it.value() * xk[c];
+    }
+    std::copy(t.begin(), t.end(), xi);
+  }
+}
+
 }  // namespace
 
-Image poisson_blend(const Image& base, const Image& guidance,
-                    const std::vector<unsigned char>& mask,
-                    const std::vector<unsigned char>& valid) {
-  check_image(base, "base");
-  check_image(guidance, "guidance");
-  if (guidance.width != base.width || guidance.height != base.height ||
-      (!base.empty() && guidance.channels != base.channels))
-    throw std::invalid_argument("poisson_blend: guidance is " + std::to_string(guidance.width) +
-                                "x" + std::to_string(guidance.height) + "x" +
-                                std::to_string(guidance.channels) + ", base is " +
-                                std::to_string(base.width) + "x" + std::to_string(base.height) +
-                                "x" + std::to_string(base.channels));
-  const int w = base.width, h = base.height, nc = base.channels;
+void poisson_blend_into(const float* base, const float* guidance, int w, int h, int nc,
+                        const unsigned char* mask, const unsigned char* valid, float* out) {
+  if (w < 0 || h < 0 || nc < 0)
+    throw std::invalid_argument("poisson_blend: negative dimensions");
   const size_t texels = static_cast<size_t>(w) * h;
-  if (mask.size() != texels)
-    throw std::invalid_argument("poisson_blend: mask has " + std::to_string(mask.size()) +
-                                " entries, expected width·height = " + std::to_string(texels));
-  if (!valid.empty() && valid.size() != texels)
-    throw std::invalid_argument("poisson_blend: valid has " + std::to_string(valid.size()) +
-                                " entries, expected 0 or width·height = " + std::to_string(texels));
-  if (base.empty()) return base;
+  if (out != base) std::copy(base, base + texels * nc, out);
+  if (texels == 0 || nc == 0) return;
 
   const auto is_valid = [&](int x, int y) {
     return x >= 0 && y >= 0 && x < w && y < h &&
-           (valid.empty() || valid[static_cast<size_t>(y) * w + x] != 0);
+           (valid == nullptr || valid[static_cast<size_t>(y) * w + x] != 0);
   };
-  const auto in_omega = [&](int x, int y) {
-    return is_valid(x, y) && mask[static_cast<size_t>(y) * w + x] != 0;
+  const auto at = [&](const float* img, int x, int y, int c) {
+    return img[(static_cast<size_t>(y) * w + x) * nc + c];
   };
 
-  // Bounding box of Ω.
+  // Bounding box of Ω = mask ∧ valid.
   int x0 = w, y0 = h, x1 = -1, y1 = -1;
-  for (int y = 0; y < h; ++y)
+  for (int y = 0; y < h; ++y) {
+    const unsigned char* m = mask + static_cast<size_t>(y) * w;
+    const unsigned char* v = valid ? valid + static_cast<size_t>(y) * w : nullptr;
+    int first = -1, last = -1;
     for (int x = 0; x < w; ++x)
-      if (in_omega(x, y)) {
-        x0 = std::min(x0, x), x1 = std::max(x1, x);
-        y0 = std::min(y0, y), y1 = std::max(y1, y);
+      if (m[x] != 0 && (v == nullptr || v[x] != 0)) {
+        if (first < 0) first = x;
+        last = x;
       }
-  if (x1 < 0) return base;
+    if (first < 0) continue;
+    x0 = std::min(x0, first), x1 = std::max(x1, last);
+    y0 = std::min(y0, y), y1 = y;
+  }
+  if (x1 < 0) return;
   const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
 
   // Unknown indices in raster order within the bounding box (−1 outside Ω).
   std::vector<int> index(static_cast<size_t>(bw) * bh, -1);
   std::vector<int> px, py;
   for (int y = y0; y <= y1; ++y)
-    for (int x = x0; x <= x1; ++x)
-      if (in_omega(x, y)) {
+    for (int x = x0; x <= x1; ++x) {
+      const size_t i = static_cast<size_t>(y) * w + x;
+      if (mask[i] != 0 && (valid == nullptr || valid[i] != 0)) {
         index[static_cast<size_t>(y - y0) * bw + (x - x0)] = static_cast<int>(px.size());
         px.push_back(x);
         py.push_back(y);
       }
+    }
   const int n = static_cast<int>(px.size());
   const auto unknown = [&](int x, int y) {  // index of (x, y) if in Ω, else −1
     if (x < x0 || x > x1 || y < y0 || y > y1) return -1;
@@ -119,53 +154,96 @@ Image poisson_blend(const Image& base, const Image& guidance,
   }
 
   // Normal equations: Σ_{q ∈ N(p)} (f_p − f_q) = Σ_{q ∈ N(p)} (g_p − g_q), f_q = base_q off Ω.
-  std::vector<Eigen::Triplet<double>> entries;
-  entries.reserve(static_cast<size_t>(n) * 3);
+  // The lower triangle, built column by column (rows p, then its right and lower neighbours in Ω:
+  // sorted, as setFromTriplets would leave them), and the full symmetric pattern for the
+  // ordering.
+  SparseMatrix lower(n, n);
+  lower.reserve(Eigen::VectorXi::Constant(n, 3));
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, nc);
   for (int p = 0; p < n; ++p) {
     const int x = px[p], y = py[p];
     const bool isolated = !has_dirichlet[component[p]];
     double diagonal = isolated ? kIsolatedWeight : 0.0;
     for (int c = 0; c < nc; ++c) {
-      const float g = guidance.at(x, y, c);
+      const float g = at(guidance, x, y, c);
       check_finite(g);
       if (isolated) rhs(p, c) += kIsolatedWeight * g;
     }
+    int below[2], nb = 0;
     for (int k = 0; k < 4; ++k) {
       const int qx = x + kDx[k], qy = y + kDy[k];
       if (!is_valid(qx, qy)) continue;
       diagonal += 1.0;
       const int q = unknown(qx, qy);
-      if (q > p) entries.emplace_back(q, p, -1.0);  // lower triangle only
+      if (q > p) below[nb++] = q;  // right (k = 0) before lower (k = 2): ascending
       for (int c = 0; c < nc; ++c) {
-        const float gq = guidance.at(qx, qy, c);
+        const float gq = at(guidance, qx, qy, c);
         check_finite(gq);
-        double b = static_cast<double>(guidance.at(x, y, c)) - gq;
+        double b = static_cast<double>(at(guidance, x, y, c)) - gq;
         if (q < 0) {
-          const float fq = base.at(qx, qy, c);
+          const float fq = at(base, qx, qy, c);
           check_finite(fq);
           b += fq;
         }
         rhs(p, c) += b;
       }
     }
-    entries.emplace_back(p, p, diagonal);
+    lower.insert(p, p) = diagonal;
+    for (int k = 0; k < nb; ++k) lower.insert(below[k], p) = -1.0;
   }
-  Eigen::SparseMatrix<double> system(n, n);
-  system.setFromTriplets(entries.begin(), entries.end());
+  lower.makeCompressed();
 
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
-  ldlt.compute(system);
+  // The fill-reducing ordering and the factorisation SimplicialLDLT<…, Lower, AMDOrdering> would
+  // make of `lower` (the same AMD input pattern, the same permuted upper triangle), without its
+  // intermediate copies; then one LDLᵀ for all channels.
+  Permutation pinv;
+  Eigen::AMDOrdering<int>()(lower.selfadjointView<Eigen::Lower>(), pinv);
+  const Permutation perm = pinv.inverse();
+  SparseMatrix upper(n, n);
+  upper.selfadjointView<Eigen::Upper>() = lower.selfadjointView<Eigen::Lower>().twistedBy(perm);
+  Eigen::SimplicialLDLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> ldlt;
+  ldlt.compute(upper);
   if (ldlt.info() != Eigen::Success)
     throw Error("poisson_blend: factorisation of the " + std::to_string(n) +
                 "-texel Poisson system failed");
-  const Eigen::MatrixXd solution = ldlt.solve(rhs);
-  if (ldlt.info() != Eigen::Success || !solution.allFinite())
-    throw Error("poisson_blend: the Poisson solve failed");
+  Rows x = perm * rhs;
+  ldlt_solve_in_place(ldlt.matrixL().nestedExpression(), ldlt.vectorD(), x);
+  const Rows solution = pinv * x;
+  if (!solution.allFinite()) throw Error("poisson_blend: the Poisson solve failed");
 
-  Image out = base;
   for (int p = 0; p < n; ++p)
-    for (int c = 0; c < nc; ++c) out.at(px[p], py[p], c) = static_cast<float>(solution(p, c));
+    for (int c = 0; c < nc; ++c)
+      out[(static_cast<size_t>(py[p]) * w + px[p]) * nc + c] = static_cast<float>(solution(p, c));
+}
+
+Image poisson_blend(const Image& base, const Image& guidance,
+                    const std::vector<unsigned char>& mask,
+                    const std::vector<unsigned char>& valid) {
+  check_image(base, "base");
+  check_image(guidance, "guidance");
+  if (guidance.width != base.width || guidance.height != base.height ||
+      (!base.empty() && guidance.channels != base.channels))
+    throw std::invalid_argument("poisson_blend: guidance is " + std::to_string(guidance.width) +
+                                "x" + std::to_string(guidance.height) + "x" +
+                                std::to_string(guidance.channels) + ", base is " +
+                                std::to_string(base.width) + "x" + std::to_string(base.height) +
+                                "x" + std::to_string(base.channels));
+  const size_t texels = static_cast<size_t>(base.width) * base.height;
+  if (mask.size() != texels)
+    throw std::invalid_argument("poisson_blend: mask has " + std::to_string(mask.size()) +
+                                " entries, expected width·height = " + std::to_string(texels));
+  if (!valid.empty() && valid.size() != texels)
+    throw std::invalid_argument("poisson_blend: valid has " + std::to_string(valid.size()) +
+                                " entries, expected 0 or width·height = " + std::to_string(texels));
+  if (base.empty()) return base;
+  Image out;
+  out.width = base.width;
+  out.height = base.height;
+  out.channels = base.channels;
+  assign_texels(out.pixels, base.pixels.size(), 0.0f);
+  poisson_blend_into(base.pixels.data(), guidance.pixels.data(), base.width, base.height,
+                     base.channels, mask.data(), valid.empty() ? nullptr : valid.data(),
+                     out.pixels.data());
   return out;
 }
 

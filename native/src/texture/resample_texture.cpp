@@ -4,20 +4,92 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 namespace facesketch {
 
-void sample_bilinear(const Image& img, double u, double v, float* out) {
-  const double x = std::clamp(u * img.width - 0.5, 0.0, img.width - 1.0);
-  const double y = std::clamp((1.0 - v) * img.height - 0.5, 0.0, img.height - 1.0);
+namespace {
+
+// Bilinear lookup in row-major interleaved pixels (the arithmetic of sample_bilinear; C > 0 fixes
+// the channel count at compile time, C == 0 takes it from `channels`).
+template <int C>
+inline void sample(const float* px, int width, int height, int channels, double u, double v,
+                   float* out) {
+  const int nc = C > 0 ? C : channels;
+  const double x = std::clamp(u * width - 0.5, 0.0, width - 1.0);
+  const double y = std::clamp((1.0 - v) * height - 0.5, 0.0, height - 1.0);
   const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const int x1 = std::min(x0 + 1, img.width - 1), y1 = std::min(y0 + 1, img.height - 1);
+  const int x1 = std::min(x0 + 1, width - 1), y1 = std::min(y0 + 1, height - 1);
   const double fx = x - x0, fy = y - y0;
-  for (int c = 0; c < img.channels; ++c) {
-    const double top = img.at(x0, y0, c) * (1 - fx) + img.at(x1, y0, c) * fx;
-    const double bot = img.at(x0, y1, c) * (1 - fx) + img.at(x1, y1, c) * fx;
+  const float* p00 = px + (static_cast<size_t>(y0) * width + x0) * nc;
+  const float* p10 = px + (static_cast<size_t>(y0) * width + x1) * nc;
+  const float* p01 = px + (static_cast<size_t>(y1) * width + x0) * nc;
+  const float* p11 = px + (static_cast<size_t>(y1) * width + x1) * nc;
+  for (int c = 0; c < nc; ++c) {
+    const double top = p00[c] * (1 - fx) + p10[c] * fx;
+    const double bot = p01[c] * (1 - fx) + p11[c] * fx;
     out[c] = static_cast<float>(top * (1 - fy) + bot * fy);
   }
+}
+
+template <int C>
+void resample(const float* source, int sw, int sh, int channels, const std::vector<double>& corner,
+              const UvRaster& target, float background, float* out) {
+  const int nc = C > 0 ? C : channels;
+  const int ntri = static_cast<int>(corner.size() / 6);
+  const size_t n = static_cast<size_t>(target.width) * target.height;
+  for (size_t i = 0; i < n; ++i) {
+    float* o = out + i * nc;
+    const int t = target.triangle[i];
+    if (t < 0) {
+      for (int c = 0; c < nc; ++c) o[c] = background;
+      continue;
+    }
+    if (t >= ntri) throw std::invalid_argument("resample_texture: raster triangle out of range");
+    const double* q = &corner[6 * static_cast<size_t>(t)];
+    const float* w = &target.barycentric[3 * i];
+    double u = 0.0, v = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double wk = w[k];
+      u += wk * q[2 * k];
+      v += wk * q[2 * k + 1];
+    }
+    sample<C>(source, sw, sh, nc, u, v, o);
+  }
+}
+
+}  // namespace
+
+void sample_bilinear(const Image& img, double u, double v, float* out) {
+  sample<0>(img.pixels.data(), img.width, img.height, img.channels, u, v, out);
+}
+
+void resample_texture_into(const float* source, int source_width, int source_height,
+                           int channels, const Eigen::Ref<const MatrixXdR>& source_uv,
+                           const Eigen::Ref<const MatrixXiR>& triangles, const UvRaster& target,
+                           float background, float* out) {
+  if (source == nullptr || source_width <= 0 || source_height <= 0 || channels <= 0)
+    throw std::invalid_argument("resample_texture: empty source image");
+  if (source_uv.cols() != 2 || triangles.cols() != 3)
+    throw std::invalid_argument("resample_texture: uv must be #V by 2, triangles #F by 3");
+  if (triangles.size() && (triangles.minCoeff() < 0 || triangles.maxCoeff() >= source_uv.rows()))
+    throw std::invalid_argument("resample_texture: triangle index out of range");
+  const size_t n = static_cast<size_t>(target.width) * target.height;
+  if (target.width < 0 || target.height < 0 || target.triangle.size() != n ||
+      target.barycentric.size() != 3 * n)
+    throw std::invalid_argument("resample_texture: inconsistent raster");
+  // The source UVs of every triangle's corners, contiguous.
+  std::vector<double> corner(6 * static_cast<size_t>(triangles.rows()));
+  for (Eigen::Index t = 0; t < triangles.rows(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      corner[6 * t + 2 * k] = source_uv(triangles(t, k), 0);
+      corner[6 * t + 2 * k + 1] = source_uv(triangles(t, k), 1);
+    }
+  if (channels == 3)
+    resample<3>(source, source_width, source_height, 3, corner, target, background, out);
+  else
+    resample<0>(source, source_width, source_height, channels, corner, target, background, out);
 }
 
 Image resample_texture(const Image& source, const Eigen::Ref<const MatrixXdR>& source_uv,
@@ -25,28 +97,18 @@ Image resample_texture(const Image& source, const Eigen::Ref<const MatrixXdR>& s
                        float background) {
   if (source.empty() || source.channels <= 0)
     throw std::invalid_argument("resample_texture: empty source image");
-  if (source_uv.cols() != 2 || triangles.cols() != 3)
-    throw std::invalid_argument("resample_texture: uv must be #V by 2, triangles #F by 3");
-  if (triangles.size() && (triangles.minCoeff() < 0 || triangles.maxCoeff() >= source_uv.rows()))
-    throw std::invalid_argument("resample_texture: triangle index out of range");
-  if (target.triangle.size() != static_cast<size_t>(target.width) * target.height)
-    throw std::invalid_argument("resample_texture: inconsistent raster");
-  Image out(target.width, target.height, source.channels, background);
-  for (int y = 0; y < target.height; ++y)
-    for (int x = 0; x < target.width; ++x) {
-      const size_t i = static_cast<size_t>(y) * target.width + x;
-      const int t = target.triangle[i];
-      if (t < 0) continue;
-      if (t >= triangles.rows())
-        throw std::invalid_argument("resample_texture: raster triangle out of range");
-      double u = 0.0, v = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        const double w = target.barycentric[3 * i + k];
-        u += w * source_uv(triangles(t, k), 0);
-        v += w * source_uv(triangles(t, k), 1);
-      }
-      sample_bilinear(source, u, v, &out.at(x, y, 0));
-    }
+  if (source.pixels.size() != static_cast<size_t>(source.width) * source.height * source.channels)
+    throw std::invalid_argument("resample_texture: source pixels do not match its size");
+  Image out;
+  out.width = target.width;
+  out.height = target.height;
+  out.channels = source.channels;
+  assign_texels(out.pixels,
+                static_cast<size_t>(std::max(target.width, 0)) * std::max(target.height, 0) *
+                    source.channels,
+                background);
+  resample_texture_into(source.pixels.data(), source.width, source.height, source.channels,
+                        source_uv, triangles, target, background, out.pixels.data());
   return out;
 }
 

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <string>
 
@@ -36,6 +37,13 @@ class ArrayArchive {
   /// Read and verify. Throws facesketch::Error (missing file, not a FaceSketch file, other kind,
   /// version other than `version`, truncated, corrupted).
   static ArrayArchive load(const std::string& path, const std::string& kind, std::uint32_t version);
+  /// load() that decodes only the entries `skip` rejects: the others are read through (the
+  /// checksum covers every byte) but never allocated, so a request pays only for what it uses.
+  static ArrayArchive load(const std::string& path, const std::string& kind, std::uint32_t version,
+                           const std::function<bool(const std::string& name)>& skip);
+  /// One string entry of a file, found by scanning the entry headers only (payloads are seeked
+  /// over, nothing is verified: load() does that). Throws facesketch::Error if it is absent.
+  static std::string peek_string(const std::string& path, const std::string& name);
   /// The format version stored in a file (throws facesketch::Error if it is not a FaceSketch file).
   static std::uint32_t peek_version(const std::string& path);
 

@@ -99,11 +99,20 @@ class ActiveShapeModelTrainer {
   std::vector<double> box_aspects_;               ///< [example]: ink box height / width
 };
 
+/// Validates a detector from elsewhere: options in range, >= 10 training images, #L >= 3
+/// contour neighbours (#L by 2, indices 0..#L-1), the shape PCA (dimension 2·#L, 1..images-1
+/// components, finite), the mean pose (finite, 0 < scale, |scale| and |translation| within
+/// 1000 canonical image sizes), the box aspect in (0.1, 10), ink hit rates in [0, 1], and per
+/// level the profile means (#L by 2k+1), inverse covariances (#L·(2k+1) by 2k+1) and 90th-
+/// percentile costs (#L, > 0), all finite. Throws facesketch::Error "section <section>: ...".
+void validate_active_shape_model(const ActiveShapeModel& model, const std::string& section);
+
 /// Store the model in an archive under `prefix` (e.g. "asm."), with its own section version.
 void put_active_shape_model(ArrayArchive& archive, const std::string& prefix,
                             const ActiveShapeModel& model);
-/// Read it back; throws facesketch::Error naming the entry when missing, inconsistent or of
-/// another section version.
+/// Read it back; throws facesketch::Error naming the section (the prefix without its dot) and
+/// the entry when missing, malformed, invalid (validate_active_shape_model) or of another
+/// section version.
 ActiveShapeModel get_active_shape_model(const ArrayArchive& archive, const std::string& prefix);
 
 }  // namespace facesketch

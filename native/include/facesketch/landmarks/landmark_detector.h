@@ -59,7 +59,8 @@ struct LandmarkDetection {
 /// covariances); detect() is const and thread-safe.
 class LandmarkDetector {
  public:
-  /// Throws std::invalid_argument if the model is empty (no detector was trained).
+  /// Throws std::invalid_argument if the model is empty (no detector was trained) or invalid
+  /// (validate_active_shape_model: neighbour indices, shapes, finiteness).
   explicit LandmarkDetector(const ActiveShapeModel& model);
 
   /// Detect in an image (1–4 channels, dark lines on light paper). Throws std::invalid_argument

@@ -20,6 +20,9 @@ struct DeformationPca {
   std::vector<int> subjects;  ///< training subjects in the group
   Pca log_rotation;           ///< dimension 3·#F (triangle-major: ω_x, ω_y, ω_z per triangle)
   Pca stretch;                ///< dimension 6·#F (s00, s01, s02, s11, s12, s22 per triangle)
+  /// False when load_statistical_model skipped the components (ModelSections): the means and
+  /// variances are there, the eigenvectors are not, and the group cannot be solved with.
+  bool loaded = true;
 };
 
 /// A named subset of the 83 landmarks (the texture regions of paper section 7.1).
@@ -74,8 +77,21 @@ struct StatisticalModel {
 /// Throws facesketch::Error on I/O failure.
 void save_statistical_model(const StatisticalModel& model, const std::string& path);
 
+/// What load_statistical_model decodes. The file is always read through once (the checksum
+/// covers every byte), but the large parts left out here are never allocated: a request that
+/// solves one group pays for that group's eigenvectors only (about 1/9 of the file).
+struct ModelSections {
+  bool all_groups = true;           ///< every deformation group's components, else `groups`
+  std::vector<std::string> groups;  ///< the groups whose components to decode ("all", ...)
+  bool vertex_pca = true;           ///< the linear baseline's PCA components
+  bool detector = true;             ///< the landmark detector
+};
+
 /// Read a model. Throws facesketch::Error for a missing, truncated, corrupted file or one with an
 /// unknown format version (the message names the path and the version).
 StatisticalModel load_statistical_model(const std::string& path);
+/// Read the parts of a model that `sections` asks for (see ModelSections). Throws like the
+/// above, and std::invalid_argument for a group name the file does not have.
+StatisticalModel load_statistical_model(const std::string& path, const ModelSections& sections);
 
 }  // namespace facesketch

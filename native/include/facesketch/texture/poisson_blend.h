@@ -31,13 +31,24 @@ namespace facesketch {
 /// copied from `base` unchanged. An empty Ω returns `base`.
 ///
 /// The sparse system covers Ω only (indexed within Ω's bounding box); it is factored once
-/// (SimplicialLDLT) and re-solved for every channel. Deterministic.
+/// (sparse LDLᵀ with an AMD ordering: exactly Eigen's SimplicialLDLT) and solved for all channels
+/// together. Deterministic.
 ///
 /// Throws std::invalid_argument on mismatched sizes or channels, or non-finite values in the
 /// texels the system reads; facesketch::Error if the factorisation or solve fails.
 Image poisson_blend(const Image& base, const Image& guidance,
                     const std::vector<unsigned char>& mask,
                     const std::vector<unsigned char>& valid = {});
+
+/// poisson_blend on caller-owned pixels, without copying them (what the Python binding uses):
+/// `base`, `guidance` and `out` hold width·height·channels floats laid out like Image::pixels,
+/// `mask` width·height bytes, `valid` width·height bytes or nullptr (every texel valid). Every
+/// value of `out` is written: Ω's from the solve, the rest copied from `base`. `out` may be
+/// `base` itself (in place); it must not overlap `guidance`. On an exception `out` holds
+/// unspecified values. The result is bit-identical to poisson_blend's.
+void poisson_blend_into(const float* base, const float* guidance, int width, int height,
+                        int channels, const unsigned char* mask, const unsigned char* valid,
+                        float* out);
 
 /// Square (Chebyshev) dilation of a width·height mask (row-major, non-zero = true) by `radius`
 /// texels: a texel is set if any texel within `radius` in x and in y is set. Returns width·height
