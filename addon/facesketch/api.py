@@ -9,6 +9,7 @@
     face.vertices, face.triangles, face.uv, face.texture  # numpy arrays (mm, +Y up, face to +Z)
     face.write("out/")                                     # face.obj, face.mtl, face_texture.png,
                                                            # landmarks3d.json, report.json
+    fs.reconstruct_batch("landmarks/", "out/", jobs=2)     # many files, one model load
 
 Landmarks are a landmark file's path (INTERFACE.md), a parsed ``LandmarkFile``, or an 83 x 2
 array of pixel positions (NaN rows: not placed) with ``image_size=(width, height)``. Settings use
@@ -121,3 +122,20 @@ class FaceSketch:
             cs = _cartoon.load_cs_face(cartoon, self._rec.triangles, self._rec.fs)
             cart = _pipeline.Cartoon(cs, cartoon_mode, cartoon_weight, cartoon_color)
         return Face(_pipeline.run(self._rec, _pipeline.Request(lf, settings, texture_size, cart)))
+
+    def reconstruct_batch(self, inputs, out_dir: os.PathLike | str, *, jobs: int = 1,
+                          progress: bool = False, gender: str = "female",
+                          ethnicity: str = "european", skin_tone: int = 0, method: str = "meshik",
+                          projection: str | None = None, texture_size: int | None = 1024) -> dict:
+        """Reconstruct many landmark files (a folder of ``*.json``, a list file, or a list of
+        paths) into ``out_dir/<name>/`` with ``jobs`` processes, skipping finished outputs and
+        never leaving half-written ones; returns the batch report (``batch_report.json``)."""
+        from .core import batch as _batch
+
+        paths = [Path(p) for p in inputs] if isinstance(inputs, (list, tuple)) \
+            else _batch.list_inputs(inputs)
+        settings = _reconstruct.Settings(gender=gender, ethnicity=ethnicity, skin_tone=skin_tone,
+                                         method=method, projection=projection)
+        settings.validate()
+        return _batch.run(self._rec, _batch.Job(settings, texture_size), paths, out_dir,
+                          jobs=jobs, progress=progress)

@@ -112,3 +112,14 @@ def test_lazy_sections_give_the_same_faces(native, model_dir):
             b = lazy.reconstruct(lf, s)
             assert np.array_equal(a.vertices, b.vertices), (gender, eth, method)
     assert {d.group: d.loaded for d in lazy.model.deformation}["female_european"]
+
+
+def test_api_batch(inputs, tmp_path, model_dir):
+    import facesketch.api as fsk
+
+    fs = fsk.FaceSketch(model_dir)
+    paths = [inputs / "face_0.json", inputs / "face_1.json"]
+    rep = fs.reconstruct_batch(paths, tmp_path / "o", texture_size=None, method="rbf")
+    assert rep["done"] == 2 and (tmp_path / "o" / "face_1" / "face.obj").is_file()
+    again = fs.reconstruct_batch(paths, tmp_path / "o", texture_size=None, method="rbf")
+    assert again["skipped"] == 2

@@ -129,7 +129,7 @@ def _write(native, path: Path, img: np.ndarray) -> Path:
 
 
 @pytest.mark.parametrize("case, words", [
-    ("text", ["not a readable image"]),
+    ("text", ["not a PNG, JPEG, TIFF or WebP image"]),
     ("missing", ["no such"]),
     ("blank", ["blank"]),
     ("black", ["not a line drawing"]),

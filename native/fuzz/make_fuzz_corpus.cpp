@@ -78,7 +78,6 @@ void model_corpus(const fs::path& dir) {
   fs::create_directories(dir);
   save_statistical_model(minimal_model(true), (dir / "minimal_with_detector.fsm").string());
   save_statistical_model(minimal_model(false), (dir / "minimal.fsm").string());
-  save_statistical_model(test::synthetic_model(true), (dir / "synthetic_with_detector.fsm").string());
   ArrayArchive empty;
   empty.save((dir / "empty_archive.fsm").string(), StatisticalModel::kKind,
              StatisticalModel::kFormatVersion);
@@ -168,7 +167,6 @@ void image_corpus(const fs::path& dir) {
   fs::create_directories(dir);
   write(dir / "gray_72", fuzz::encode_image(drawing(72, 72, 1), 0, 0));
   write(dir / "rgb_64", fuzz::encode_image(drawing(64, 64, 3), 0, 0));
-  write(dir / "rgba_64x80", fuzz::encode_image(drawing(64, 80, 4), 0, 0));
   write(dir / "gray_alpha_64", fuzz::encode_image(drawing(64, 64, 2), 0, 0));
   // initial points: the first 48 floats (times the width) are the 24 points
   Image init = drawing(70, 70, 1);

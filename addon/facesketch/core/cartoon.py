@@ -33,20 +33,41 @@ class CsFace:
     texture: np.ndarray    # H by W by 3 float32 0..1
 
 
+#: Largest .mtl file read.
+MAX_MTL_BYTES = 1024 * 1024
+
+
+def _inside(folder: Path, name: str, where: Path) -> Path:
+    """``folder/name``, refused unless it stays inside ``folder`` (an .obj or .mtl may not point
+    at files elsewhere on the machine)."""
+    p = (folder / name.strip()).resolve()
+    if not p.is_relative_to(folder.resolve()):
+        raise ValueError(f"{where}: refers to {name.strip()!r}, outside the CS-face's folder "
+                         f"{folder}; copy the file next to it")
+    return p
+
+
 def _texture_beside(path: Path) -> Path | None:
+    """The CS-face's texture: its .mtl's map_Kd (inside the folder), else texture.png,
+    <name>.png or face_texture.png beside it."""
     mtl_names = []
     try:
-        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-            if line.startswith("mtllib "):
-                mtl_names.append(line.split(None, 1)[1].strip())
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            for n, line in enumerate(fh):
+                if line.startswith("mtllib "):
+                    mtl_names.append(line.split(None, 1)[1].strip())
+                if n > 64 and mtl_names:
+                    break
     except OSError:
         pass
     for m in mtl_names:
-        mp = path.parent / m
+        mp = _inside(path.parent, m, path)
         if mp.is_file():
+            if mp.stat().st_size > MAX_MTL_BYTES:
+                raise ValueError(f"{mp}: {mp.stat().st_size} bytes is too large for a material file")
             for line in mp.read_text(encoding="utf-8", errors="replace").splitlines():
                 if line.strip().startswith("map_Kd "):
-                    tex = path.parent / line.strip().split(None, 1)[1].strip()
+                    tex = _inside(path.parent, line.strip().split(None, 1)[1], mp)
                     if tex.is_file():
                         return tex
     for name in ("texture.png", f"{path.stem}.png", "face_texture.png"):
@@ -60,8 +81,8 @@ def load_cs_face(path, triangles: np.ndarray, fs) -> CsFace:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such CS-face OBJ file")
-    v, f, _uv = _obj.read_obj(path)
     nv = int(triangles.max()) + 1
+    v, f, _uv = _obj.read_obj(path, max_vertices=nv)
     if len(v) != nv:
         raise ValueError(f"{path}: a CS-face must be on the template topology: it has {len(v)} "
                          f"vertices, the template {nv}")

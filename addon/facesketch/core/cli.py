@@ -215,33 +215,15 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def _write_outputs(out: Path, files: dict) -> None:
-    """Write every output into a temporary folder beside ``out``, then move them in: a failure
-    leaves nothing half-written. Values are text, bytes, or a function writing to a path."""
-    import os
-    import shutil
-    import tempfile
+def _write_outputs(out: Path, files: dict, inputs=()) -> None:
+    """Write the outputs into ``out`` through safeio.write_dir: nothing half-written, nothing
+    over an input; errors become one-line CliErrors."""
+    from . import safeio
 
-    out = out.resolve()
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".facesketch-", dir=out.parent))
-    except OSError as exc:
-        raise CliError(f"{out}: cannot write the output directory ({exc.strerror})") from exc
-    try:
-        for name, data in files.items():
-            target = tmp / name
-            if isinstance(data, str):
-                target.write_text(data, encoding="utf-8")
-            elif callable(data):
-                data(target)
-            else:
-                target.write_bytes(data)
-        out.mkdir(parents=True, exist_ok=True)
-        for name in files:
-            os.replace(tmp / name, out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        safeio.write_dir(out, files, inputs=inputs)
+    except safeio.OutputError as exc:
+        raise CliError(str(exc)) from None
 
 
 def _prepare(args):
@@ -318,7 +300,7 @@ def cmd_reconstruct(args) -> int:
         Path(path).write_text(reconstruct.dumps(report_doc), encoding="utf-8")
 
     files["report.json"] = write_report
-    _write_outputs(out, files)
+    _write_outputs(out, files, inputs=[args.landmarks, args.cartoon])
     return 0
 
 
@@ -532,20 +514,31 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except CliError as exc:
-        print(f"facesketch: {exc}", file=sys.stderr)
-        return 2
-    except _native.NativeModuleMissing as exc:
-        print(f"facesketch: {exc}", file=sys.stderr)
-        return 2
-    except (ValueError, OSError, ArithmeticError) as exc:
-        print(f"facesketch: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:  # facesketch Error from the native core
-        print(f"facesketch: {exc}", file=sys.stderr)
+    except (CliError, _native.NativeModuleMissing, ValueError, OSError, ArithmeticError,
+            RuntimeError, MemoryError) as exc:  # RuntimeError: the native core's Error
+        print(f"facesketch: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, exit 70 (FACESKETCH_DEBUG=1: traceback)
+        if os.environ.get("FACESKETCH_DEBUG"):
+            raise
+        print(f"facesketch: internal error: {type(exc).__name__}: {one_line(exc)} (please report "
+              "it; FACESKETCH_DEBUG=1 shows where)", file=sys.stderr)
+        return 70
+
+
+_CONTROL = {c: f"\\x{c:02x}" for c in [*range(0, 32), 127, *range(128, 160)]}
+
+
+def one_line(exc) -> str:
+    """An exception's message as one line: its first line, control characters escaped (input
+    echoed in a message cannot drive the terminal); MemoryError says what ran out."""
+    if isinstance(exc, MemoryError):
+        return f"out of memory ({exc or 'the input is too large'})"
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    return first.translate(_CONTROL)
 
 
 if __name__ == "__main__":

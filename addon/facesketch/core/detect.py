@@ -189,11 +189,12 @@ def check_size(width: int, height: int, where: str) -> None:
                          f"{MIN_SIDE} to {MAX_SIDE} pixels per side")
 
 
-def write(doc: dict, out: os.PathLike | str) -> Path:
+def write(doc: dict, out: os.PathLike | str, inputs=()) -> Path:
     """Write a detection document atomically (one point per line); ``image.path`` is made
-    relative to the output file when possible."""
+    relative to the output file when possible. An output that is one of ``inputs`` is refused
+    before anything is written."""
     out = Path(out)
-    _lf.write_text_file(out, _lf.dumps(doc))
+    _lf.write_text_file(out, _lf.dumps(doc), inputs=inputs)
     return out
 
 
@@ -210,6 +211,10 @@ def detect_file(image: os.PathLike | str, out: os.PathLike | str | None = None,
                 detector: Detector | None = None) -> dict:
     """Detect in ``image``; with ``initial`` (a landmark file) start from its points; with
     ``out`` write the landmark file there."""
+    if out is not None:  # refuse `--out SKETCH.png` before the (slow) detection
+        from . import safeio
+
+        safeio.check_not_input(safeio.resolve_output(out), [image, initial])
     det = detector or Detector(model)
     if initial is None:
         doc = det.detect(image)
@@ -218,7 +223,7 @@ def detect_file(image: os.PathLike | str, out: os.PathLike | str | None = None,
         doc = det.detect(image, lf.points, lf.observed, (lf.width, lf.height), str(initial))
     if out is not None:
         doc["image"]["path"] = relative_image_path(Path(image), Path(out))
-        write(doc, out)
+        write(doc, out, inputs=[image, initial])
     return doc
 
 

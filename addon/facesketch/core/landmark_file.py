@@ -195,11 +195,18 @@ def check_geometry(lf: LandmarkFile, where: str) -> None:
         raise ValueError(f"{where}: the placed landmarks are collinear")
 
 
+#: A landmark file is a few kilobytes; anything much larger is refused before it is parsed.
+MAX_FILE_BYTES = 4 * 1024 * 1024
+
+
 def read(path: os.PathLike | str) -> LandmarkFile:
     """Read and validate a landmark file."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such landmark file")
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes is too large for a landmark file "
+                         f"(at most {MAX_FILE_BYTES})")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
@@ -208,6 +215,8 @@ def read(path: os.PathLike | str) -> LandmarkFile:
         raise ValueError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     except RecursionError:
         raise ValueError(f"{path}: not a FaceSketch landmark file (JSON nested too deeply)") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise ValueError(f"{path}: not a FaceSketch landmark file ({exc})") from None
     lf = parse(doc, str(path))
     lf.source = str(path)
     return lf
@@ -221,30 +230,15 @@ def dumps(doc: dict) -> str:
     return f'{text},\n "points": [\n  {pts}\n ]\n}}\n'
 
 
-def write_text_file(path: os.PathLike | str, text: str) -> None:
-    """Write a text file atomically (a temporary beside it, then renamed), creating missing
-    folders. A symbolic link is followed (its target is written) and a device or pipe such as
-    /dev/null or /dev/stdout is written directly: neither is ever replaced by a file."""
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
-    if path.exists() and not path.is_file() and not path.is_dir():
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
-        return
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: is a directory")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".tmp-{path.name}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        raise
+def write_text_file(path: os.PathLike | str, text: str, inputs=()) -> None:
+    """Write a text file atomically (safeio.write_text: a unique temporary beside it, then
+    renamed; missing folders created). A symbolic link is followed (its target is written; a
+    dangling one into a missing folder is refused) and a device or pipe such as /dev/null is
+    written directly: neither is ever replaced by a file. An output that is one of ``inputs``
+    is refused."""
+    from . import safeio
+
+    safeio.write_text(path, text, inputs=inputs)
 
 
 def write(lf: LandmarkFile, path: os.PathLike | str) -> None:

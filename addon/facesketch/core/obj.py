@@ -13,6 +13,10 @@ from pathlib import Path
 import numpy as np
 
 
+class _TooMany(Exception):
+    pass
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".tmp-{path.name}")
     tmp.write_text(text, encoding="utf-8")
@@ -91,14 +95,24 @@ def write_mtl(path: os.PathLike | str, texture_name: str, material: str = "faces
     _atomic_write(Path(path), mtl_text(texture_name, material))
 
 
-def read_obj(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+#: Largest OBJ file read (a 20k-vertex head is about 2 MB).
+MAX_OBJ_BYTES = 64 * 1024 * 1024
+
+
+def read_obj(path: os.PathLike | str, max_vertices: int | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Read vertices, triangles (quads and polygons are fanned) and per-vertex UVs.
 
     UVs are returned per vertex when every vertex uses a single UV index consistently
-    (template-topology files); otherwise None. Raises ValueError naming the file and line."""
+    (template-topology files); otherwise None. Files over MAX_OBJ_BYTES are refused, and with
+    ``max_vertices`` the read stops as soon as there are more vertices than that. Raises
+    ValueError naming the file and line."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such OBJ file")
+    size = path.stat().st_size
+    if size > MAX_OBJ_BYTES:
+        raise ValueError(f"{path}: {size} bytes is too large for a face mesh (at most {MAX_OBJ_BYTES})")
     verts, uvs, faces, face_uv = [], [], [], []
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
         for ln, line in enumerate(fh, 1):
@@ -108,6 +122,8 @@ def read_obj(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarra
             try:
                 if parts[0] == "v":
                     verts.append([float(x) for x in parts[1:4]])
+                    if max_vertices is not None and len(verts) > max_vertices:
+                        raise _TooMany()
                 elif parts[0] == "vt":
                     uvs.append([float(x) for x in parts[1:3]])
                 elif parts[0] == "f":
@@ -119,7 +135,10 @@ def read_obj(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarra
                     for k in range(1, len(vi) - 1):
                         faces.append([vi[0], vi[k], vi[k + 1]])
                         face_uv.append([ti[0], ti[k], ti[k + 1]])
-            except (ValueError, IndexError) as exc:
+            except _TooMany:
+                raise ValueError(f"{path}: more than {max_vertices} vertices (stopped reading at "
+                                 f"line {ln})") from None
+            except (ValueError, IndexError, OverflowError) as exc:
                 raise ValueError(f"{path}:{ln}: malformed OBJ line: {line.strip()[:60]}") from exc
     if not verts or not faces:
         raise ValueError(f"{path}: OBJ has no vertices or no faces")

@@ -15,14 +15,12 @@ namespace {
 using FloatArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
 using BoolArray = py::array_t<bool, py::array::c_style | py::array::forcecast>;
 
-// An H by W mask (any dtype, non-zero = true) as H·W bytes.
-std::vector<unsigned char> mask_bytes(const BoolArray& a, const FloatArray& base,
-                                      const char* name) {
+// An H by W mask (any dtype, non-zero = true; converted to bool by numpy only if it is not a
+// C-contiguous bool array already) checked against base.
+void check_mask(const BoolArray& a, const FloatArray& base, const char* name) {
   if (a.ndim() != 2 || a.shape(0) != base.shape(0) || a.shape(1) != base.shape(1))
     throw std::invalid_argument(std::string("poisson_blend: ") + name +
                                 " must be H by W like base");
-  const bool* p = a.data();
-  return std::vector<unsigned char>(p, p + a.size());
 }
 
 }  // namespace
@@ -34,19 +32,32 @@ void bind_poisson(py::module_& m) {
          const std::optional<BoolArray>& valid) {
         if (base.ndim() != guidance.ndim())
           throw std::invalid_argument("poisson_blend: base and guidance shapes differ");
-        Image b = from_numpy(base), g = from_numpy(guidance);
-        std::vector<unsigned char> mk = mask_bytes(mask, base, "mask");
-        std::vector<unsigned char> vd;
-        if (valid) vd = mask_bytes(*valid, base, "valid");
-        Image out;
+        if (base.ndim() != 3 && base.ndim() != 2)
+          throw std::invalid_argument("image arrays must be H by W or H by W by C");
+        const int h = static_cast<int>(base.shape(0)), w = static_cast<int>(base.shape(1));
+        const int c = base.ndim() == 3 ? static_cast<int>(base.shape(2)) : 1;
+        const int gc = guidance.ndim() == 3 ? static_cast<int>(guidance.shape(2)) : 1;
+        if (h && w && c <= 0)
+          throw std::invalid_argument("poisson_blend: base has invalid dimensions");
+        if (guidance.shape(0) != h || guidance.shape(1) != w || (h && w && gc != c))
+          throw std::invalid_argument(
+              "poisson_blend: guidance is " + std::to_string(guidance.shape(1)) + "x" +
+              std::to_string(guidance.shape(0)) + "x" + std::to_string(gc) + ", base is " +
+              std::to_string(w) + "x" + std::to_string(h) + "x" + std::to_string(c));
+        check_mask(mask, base, "mask");
+        if (valid) check_mask(*valid, base, "valid");
+        // The result is a fresh array (numpy's allocation: huge pages for large ones), base
+        // and guidance are read in place.
+        py::array_t<float> out(base.ndim() == 3 ? std::vector<py::ssize_t>{h, w, c}
+                                                : std::vector<py::ssize_t>{h, w});
+        const auto* mk = reinterpret_cast<const unsigned char*>(mask.data());
+        const auto* vd = valid ? reinterpret_cast<const unsigned char*>(valid->data()) : nullptr;
+        float* o = out.mutable_data();
         {
           py::gil_scoped_release release;
-          out = poisson_blend(b, g, mk, vd);
+          poisson_blend_into(base.data(), guidance.data(), w, h, c, mk, vd, o);
         }
-        const bool flat = base.ndim() == 2;
-        py::array result = image_to_numpy(std::move(out));
-        if (flat) result = result.reshape({base.shape(0), base.shape(1)});
-        return result;
+        return out;
       },
       py::arg("base"), py::arg("guidance"), py::arg("mask"), py::arg("valid") = py::none(),
       "Poisson image editing (Pérez, Gangnet & Blake 2003) in UV space: inside mask ∧ valid the "

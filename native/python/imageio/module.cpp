@@ -14,29 +14,30 @@ PYBIND11_MODULE(_imageio, m) {
   fp::register_errors(m);
   m.def(
       "read_image",
-      [](const std::string& path) {
+      [](const std::string& path, const std::string& format) {
         Image img;
         {
           py::gil_scoped_release release;
-          img = facesketch::read_image(path);
+          img = facesketch::read_image(path, format);
         }
         return fp::image_to_numpy(std::move(img));
       },
-      py::arg("path"),
+      py::arg("path"), py::arg("format") = "",
       "Read an image file as a float32 array H by W by C (values as stored, 8-bit files scaled "
-      "to 0..1, top row first). Raises Error for a missing, unreadable, empty or oversized "
+      "to 0..1, top row first). format: the OpenImageIO plugin to use (\"jpeg\", \"tiff\", ...; "
+      "empty: by the file name). Raises Error for a missing, unreadable, empty or oversized "
       "(> 16384 px) image.");
   m.def(
       "read_image_size",
-      [](const std::string& path) {
+      [](const std::string& path, const std::string& format) {
         facesketch::ImageSize s;
         {
           py::gil_scoped_release release;
-          s = facesketch::read_image_size(path);
+          s = facesketch::read_image_size(path, format);
         }
         return py::make_tuple(s.width, s.height, s.channels);
       },
-      py::arg("path"),
+      py::arg("path"), py::arg("format") = "",
       "(width, height, channels) of an image file from its header, nothing decoded. Raises "
       "Error for a missing or unreadable file.");
   m.def(

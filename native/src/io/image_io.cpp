@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <stdexcept>
 
 #include "facesketch/error.h"
@@ -13,10 +14,41 @@
 
 namespace facesketch {
 
-Image read_image(const std::string& path) {
+namespace {
+
+// OpenImageIO's own limits, set once: no header may make it allocate more than this, nor
+// declare more channels (a small crafted file could otherwise ask for gigabytes).
+void set_limits() {
+  static const bool done = [] {
+    OIIO::attribute("limits:imagesize_MB", 1024);
+    OIIO::attribute("limits:channels", 16);
+    return true;
+  }();
+  (void)done;
+}
+
+// Open a real file with one named plugin (never by the file name: "x.null?RES=..." is then just
+// a file name), or by the name when `format` is empty.
+std::unique_ptr<OIIO::ImageInput> open_input(const std::string& path, const std::string& format) {
+  set_limits();
   if (!std::filesystem::is_regular_file(path)) throw Error(path + ": no such image file");
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) throw Error(path + ": not a readable image (" + OIIO::geterror() + ")");
+  if (format.empty()) {
+    auto in = OIIO::ImageInput::open(path);
+    if (!in) throw Error(path + ": not a readable image (" + OIIO::geterror() + ")");
+    return in;
+  }
+  auto in = OIIO::ImageInput::create(format);
+  if (!in) throw Error(path + ": no " + format + " reader (" + OIIO::geterror() + ")");
+  OIIO::ImageSpec spec;
+  if (!in->open(path, spec))
+    throw Error(path + ": not a readable " + format + " image (" + in->geterror() + ")");
+  return in;
+}
+
+}  // namespace
+
+Image read_image(const std::string& path, const std::string& format) {
+  auto in = open_input(path, format);
   const OIIO::ImageSpec& spec = in->spec();
   if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0)
     throw Error(path + ": image is empty");
@@ -31,10 +63,8 @@ Image read_image(const std::string& path) {
   return img;
 }
 
-ImageSize read_image_size(const std::string& path) {
-  if (!std::filesystem::is_regular_file(path)) throw Error(path + ": no such image file");
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) throw Error(path + ": not a readable image (" + OIIO::geterror() + ")");
+ImageSize read_image_size(const std::string& path, const std::string& format) {
+  auto in = open_input(path, format);
   const OIIO::ImageSpec& spec = in->spec();
   ImageSize s{spec.width, spec.height, spec.nchannels};
   in->close();
