@@ -22,6 +22,7 @@ texture's own gradients enter through human - mean), solved with the CS texture 
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,7 +63,41 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 
 def polygon_mask(hull_px: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Texels whose centres lie inside a convex counter-clockwise polygon (pixel coordinates)."""
+    """Texels whose centres lie inside a convex counter-clockwise polygon (pixel coordinates).
+
+    Evaluated on the polygon's bounding box (plus a texel) only: every texel left of (or on) all
+    edges of a polygon whose vertices are not all collinear lies in their convex hull, so the
+    result equals the full-grid test. Degenerate polygons (fewer than three vertices or zero
+    area) take the full-grid test."""
+    hull_px = np.asarray(hull_px, float)
+    n = len(hull_px)
+    if n < 3 or not np.isfinite(hull_px).all() or _polygon_area2(hull_px) == 0.0:
+        return _polygon_mask_full(hull_px, width, height)
+    inside = np.zeros((height, width), bool)
+    lo = np.floor(hull_px.min(axis=0)).astype(np.int64) - 1
+    hi = np.ceil(hull_px.max(axis=0)).astype(np.int64) + 1
+    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    x1, y1 = min(int(hi[0]), width - 1), min(int(hi[1]), height - 1)
+    if x0 > x1 or y0 > y1:
+        return inside
+    ys = np.arange(y0, y1 + 1)[:, None]
+    xs = np.arange(x0, x1 + 1)[None, :]
+    box = np.ones((y1 - y0 + 1, x1 - x0 + 1), bool)
+    for i in range(n):  # the same arithmetic as the full-grid test, texel by texel
+        a, b = hull_px[i], hull_px[(i + 1) % n]
+        box &= ((b[0] - a[0]) * (ys - a[1]) - (b[1] - a[1]) * (xs - a[0])) >= 0
+    inside[y0:y1 + 1, x0:x1 + 1] = box
+    return inside
+
+
+def _polygon_area2(p: np.ndarray) -> float:
+    """Twice the signed area of a polygon (shoelace)."""
+    x, y = p[:, 0], p[:, 1]
+    return float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _polygon_mask_full(hull_px: np.ndarray, width: int, height: int) -> np.ndarray:
+    """polygon_mask's test on every texel (the reference; degenerate polygons use it)."""
     ys, xs = np.mgrid[0:height, 0:width]
     inside = np.ones((height, width), bool)
     n = len(hull_px)
@@ -114,10 +149,12 @@ class Layout:
     triangle: np.ndarray   # size by size, -1 outside
     inside: np.ndarray     # texel centre inside a triangle
     valid: np.ndarray      # covered incl. the gutter
+    raster: object = None  # the native UvRaster the arrays view (resampling reuses it), or None
 
-    @property
+    @functools.cached_property
     def interior(self) -> np.ndarray:
-        """Valid texels at least 3 texels from the layout border (the rest stays the base)."""
+        """Valid texels at least 3 texels from the layout border (the rest stays the base).
+        Computed once (read-only)."""
         v = self.valid.copy()
         for _ in range(3):
             e = v.copy()
@@ -126,6 +163,7 @@ class Layout:
             e[:, 1:] &= v[:, :-1]
             e[:, :-1] &= v[:, 1:]
             v = e
+        v.setflags(write=False)
         return v
 
 
@@ -142,8 +180,11 @@ class TextureSynthesizer:
         if len(self.train) != rec.model.num_subjects:
             raise ValueError(f"{rec.bundle.root}: bundle and model disagree on the training subjects")
         self._tri32 = np.ascontiguousarray(rec.triangles, np.int32)
-        tri, _bary, inside = self.fs.rasterize_uv(rec.uv, self._tri32, size, size, 4)
-        self.layout = Layout(size, np.asarray(tri), np.asarray(inside, bool), np.asarray(tri) >= 0)
+        # One native raster per size: the layout's arrays are read-only views of it, and every
+        # texture resampled to this size reuses it (_resize).
+        raster = self.fs.UvRaster(rec.uv, self._tri32, size, size, 4)
+        tri = raster.triangle
+        self.layout = Layout(size, tri, raster.inside, tri >= 0, raster)
         self._textures: dict[int, np.ndarray] = {}
         self._mean: np.ndarray | None = None
         self._masks: dict[str, np.ndarray] = {}
@@ -161,9 +202,10 @@ class TextureSynthesizer:
             img = np.repeat(img[..., None], 3, axis=2)
         if img.shape[0] == self.size and img.shape[1] == self.size:
             return np.ascontiguousarray(img[..., :3])
+        # Within the template layout onto its own raster (the one the constructor made): the same
+        # values as resampling to rec.uv at this size with the 4-texel gutter, without rasterising.
         return np.asarray(self.fs.resample_texture(np.ascontiguousarray(img[..., :3]), self.rec.uv,
-                                                   self.rec.uv, self._tri32, self.size, self.size,
-                                                   4, 0.0))
+                                                   self._tri32, self.layout.raster, 0.0))
 
     def subject_texture(self, i: int) -> np.ndarray:
         if i not in self._textures:
