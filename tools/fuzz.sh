@@ -35,10 +35,11 @@ cmake -S "$root" -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=Rel
   -DFACESKETCH_FUZZ=ON -DFACESKETCH_BUILD_TESTS=OFF -DFACESKETCH_BUILD_PYTHON=OFF \
   -DFACESKETCH_WITH_IMAGEIO=OFF >"$build/configure.log" 2>&1 ||
   { cat "$build/configure.log"; exit 1; }
-cmake --build "$build" -j "$(nproc)" --target "${targets[@]}" make_fuzz_corpus
+cmake --build "$build" -j "$(nproc)" --target "${targets[@]}"
 echo "fuzz: built in $((SECONDS - start)) s"
 
 if [ "$update" = 1 ]; then
+  cmake --build "$build" -j "$(nproc)" --target make_fuzz_corpus
   rm -rf "$root/native/fuzz/corpus"
   "$build/native/fuzz/make_fuzz_corpus" "$root/native/fuzz/corpus"
   echo "fuzz: seed corpora rewritten in native/fuzz/corpus/"

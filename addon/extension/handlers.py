@@ -90,8 +90,15 @@ def live_resolve(context=None, scene=None):
         return None
     sess = _session.get()
     if not sess.is_loaded(ops.model_dir(context)):
-        return None  # live update never loads the model itself (reconstruct does)
-    rec = ops.reconstructor(context)
+        # a reopened .blend (or a new session) with Live update on: the face was reconstructed
+        # before, so load the model now rather than ignore the drag
+        with ops._Progress(_Ctx(context, scene)) as progress:
+            _status(context, "FaceSketch: loading the model for live update")
+            try:
+                ops.reconstructor(_Ctx(context, scene), progress)
+            finally:
+                _status(context, None)
+    rec = ops.reconstructor(_Ctx(context, scene))
     ops.solve_face(_Ctx(context, scene), rec, with_texture=False)
     sess.throttle.ran()
     ms = (time.perf_counter() - t0) * 1000.0
@@ -108,10 +115,30 @@ def live_retexture(context=None, scene=None):
     if obj is None or sess.last_solve is None or not sess.is_loaded(ops.model_dir(context)):
         sess.throttle.textured()
         return
-    rec = ops.reconstructor(context)
-    img, _r, _s = ops.synthesize_texture(_Ctx(context, scene), rec, sess.last_solve.landmarks3d)
+    ctx = _Ctx(context, scene)
+    rec = ops.reconstructor(ctx)
+    img, _r, synth = ops.synthesize_texture(ctx, rec, sess.last_solve.landmarks3d)
     ops.image_from_array(bl.FACE_OBJECT + " Texture", img)
+    follow_cartoon(ctx, rec, img, synth)
     sess.throttle.textured()
+
+
+def follow_cartoon(ctx, rec, human_texture, synth):
+    """The cartoon made from the face follows it once the drag ends (surface and texture)."""
+    toon = bpy.data.objects.get(bl.CARTOON_OBJECT)
+    if toon is None or ctx.scene.facesketch.cartoon_object is None:
+        return False
+    ops.build_cartoon(ctx, rec, None, human_texture, synth)
+    return True
+
+
+def _status(context, text):
+    wm = getattr(context, "workspace", None)
+    try:
+        if wm is not None:
+            wm.status_text_set(text)
+    except Exception:  # noqa: BLE001 - status text is cosmetic
+        pass
 
 
 class _Ctx:
@@ -121,6 +148,7 @@ class _Ctx:
         self.scene = scene
         self.preferences = context.preferences
         self.window_manager = getattr(context, "window_manager", None)
+        self.view_layer = getattr(context, "view_layer", None)
 
 
 def live_step():
@@ -162,8 +190,40 @@ def on_reset(*_args):
         pass
 
 
+def rearm_step():
+    """After a .blend with Live update on is opened: load the model so the first drag re-solves
+    at once (the drag would load it too). Returns None (a one-shot timer)."""
+    try:
+        scene = bpy.context.scene
+        if scene is None or not scene.facesketch.live_update or \
+                bpy.data.objects.get(bl.FACE_OBJECT) is None:
+            return None
+        ctx = _Ctx(bpy.context, scene)
+        if not _session.get().is_loaded(ops.model_dir(ctx)):
+            with ops._Progress(ctx) as progress:
+                ops.reconstructor(ctx, progress)
+    except Exception as exc:  # noqa: BLE001 - a timer must never raise
+        print(f"FaceSketch: live update after loading: {exc}")
+    return None
+
+
+def _rearm_timer():
+    return rearm_step()
+
+
+@persistent
+def on_load_post(*args):
+    on_reset(*args)
+    try:
+        if bpy.context.scene.facesketch.live_update and \
+                not bpy.app.timers.is_registered(_rearm_timer):
+            bpy.app.timers.register(_rearm_timer, first_interval=0.2)
+    except Exception as exc:  # noqa: BLE001
+        print(f"FaceSketch: load_post: {exc}")
+
+
 _HANDLERS = (("depsgraph_update_post", on_depsgraph_update), ("undo_post", on_reset),
-             ("redo_post", on_reset), ("load_post", on_reset))
+             ("redo_post", on_reset), ("load_post", on_load_post))
 
 
 def register():
@@ -178,5 +238,6 @@ def unregister():
         lst = getattr(bpy.app.handlers, name)
         while fn in lst:
             lst.remove(fn)
-    if bpy.app.timers.is_registered(_live_timer):
-        bpy.app.timers.unregister(_live_timer)
+    for t in (_live_timer, _rearm_timer):
+        if bpy.app.timers.is_registered(t):
+            bpy.app.timers.unregister(t)

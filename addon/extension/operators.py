@@ -80,13 +80,13 @@ def reconstructor(context, progress=None):
 
 def fill_swatches(scene, rec) -> None:
     s = scene.facesketch
-    means = np.asarray(rec.model.skin_tones.means, np.float64)
+    means = np.clip(np.asarray(rec.model.skin_tones.means, np.float64), 0.0, 1.0)
     if len(s.skin_swatches) == len(means) and all(
-            abs(a - b) < 1e-6 for sw, m in zip(s.skin_swatches, means) for a, b in zip(sw.color, m)):
+            abs(a - b) < 1e-6 for sw, m in zip(s.skin_swatches, means) for a, b in zip(sw.stored, m)):
         return
     s.skin_swatches.clear()
     for m in means:
-        s.skin_swatches.add().color = [float(np.clip(c, 0.0, 1.0)) for c in m]
+        s.skin_swatches.add().stored = [float(c) for c in m]
 
 
 def settings_of(scene):
@@ -132,6 +132,8 @@ def front_view(context, sketch) -> int:
                 r3d = space.region_3d
                 r3d.view_rotation = Quaternion((math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0))
                 r3d.view_perspective = 'ORTHO'
+                # an axis view: the header says "Front Orthographic", not "User Orthographic"
+                r3d.is_orthographic_side_view = True
                 r3d.view_location = sketch.matrix_world.translation
                 r3d.view_distance = 1.2 * sketch.empty_display_size
                 # the landmark empties are parented to the sketch: hide the parent lines
@@ -141,9 +143,31 @@ def front_view(context, sketch) -> int:
     return n
 
 
+def enclosing_objects(scene, sketch):
+    """Visible meshes (not FaceSketch's) whose bounding box holds the sketch's centre, such as
+    the default 2 m cube: they hide the sketch and the face."""
+    from mathutils import Vector
+
+    c = sketch.matrix_world.translation
+    out = []
+    ours = {bl.FACE_OBJECT, bl.CARTOON_OBJECT}
+    cs = scene.facesketch.cartoon_object
+    for o in scene.objects:
+        if o.type != 'MESH' or o.name in ours or o == cs or not o.visible_get():
+            continue
+        pts = [o.matrix_world @ Vector(b) for b in o.bound_box]
+        lo = [min(p[k] for p in pts) for k in range(3)]
+        hi = [max(p[k] for p in pts) for k in range(3)]
+        if all(lo[k] < c[k] < hi[k] for k in range(3)) and min(hi[k] - lo[k] for k in range(3)) \
+                > 0.5 * sketch.empty_display_size:
+            out.append(o)
+    return out
+
+
 def load_sketch(context, filepath):
     """Load (or replace) the sketch image empty. Validates everything before changing the scene."""
     p = bl.check_sketch_path(bpy.path.abspath(filepath))
+    bl.check_sketch_header(p)  # over the CLI's size limits: refused before Blender decodes it
     before = set(bpy.data.images)
     try:
         img = bpy.data.images.load(str(p), check_existing=True)
@@ -151,6 +175,7 @@ def load_sketch(context, filepath):
         raise FaceSketchError(f"{p}: not an image Blender can read ({exc})") from None
     try:
         w, h = bl.check_image_size(p, img.size)
+        bl.check_sketch_limits(p, w, h)
     except ValueError as exc:
         if img not in before:
             bpy.data.images.remove(img)
@@ -182,6 +207,44 @@ def load_sketch(context, filepath):
         s.initialised = True
     front_view(context, obj)
     return obj
+
+
+def apply_landmark_size(scene) -> None:
+    """Draw the landmark markers at the scene's Marker size."""
+    sketch = sketch_object(scene, required=False)
+    coll = landmark_collection(scene)
+    if sketch is None or coll is None:
+        return
+    size = landmark_display_size(scene, sketch)
+    for o in coll.objects:
+        if o.type == 'EMPTY' and "fs_index" in o:
+            o.empty_display_size = size
+
+
+def landmark_display_size(scene, sketch) -> float:
+    return 0.012 * float(sketch.empty_display_size) * float(scene.facesketch.landmark_size)
+
+
+def apply_overlay(context) -> None:
+    """Face as solid / wire / X-ray, the sketch in front and its opacity (Sketch panel)."""
+    scene = context.scene
+    s = scene.facesketch
+    for name in (bl.FACE_OBJECT, bl.CARTOON_OBJECT):
+        o = bpy.data.objects.get(name)
+        if o is not None and o.type == 'MESH':
+            o.display_type = 'WIRE' if s.face_display == 'WIRE' else 'TEXTURED'
+    sketch = sketch_object(scene, required=False)
+    if sketch is not None:
+        sketch.show_in_front = bool(s.sketch_in_front)
+        sketch.use_empty_image_alpha = s.sketch_opacity < 1.0
+        sketch.color[3] = float(s.sketch_opacity)
+    screen = getattr(context, "screen", None)
+    for area in (screen.areas if screen is not None else ()):
+        if area.type == 'VIEW_3D':
+            for space in area.spaces:
+                if space.type == 'VIEW_3D':
+                    space.shading.show_xray = s.face_display == 'XRAY'
+            area.tag_redraw()
 
 
 # ---------------------------------------------------------------- landmarks
@@ -239,14 +302,18 @@ def ensure_empties(scene, sketch):
     entries = sess.landmark_entries()
     coll = landmark_collection(scene, create=True)
     existing = {o.get("fs_index"): o for o in coll.objects if o.type == 'EMPTY'}
-    size = 0.012 * float(sketch.empty_display_size)
+    size = landmark_display_size(scene, sketch)
     out = []
     for i, e in enumerate(entries):
         o = existing.get(i)
+        name = bl.landmark_name(i)
         if o is None:
-            o = bpy.data.objects.new(e["name"], None)
+            o = bpy.data.objects.new(name, None)
             coll.objects.link(o)
+        elif o.name != name and bpy.data.objects.get(name) is None:
+            o.name = name  # a scene from before the positional names
         o["fs_index"] = i
+        o["fs_name"] = e["name"]
         o["fs_region"] = e["region"]
         o["fs_placed"] = True
         o.empty_display_type = bl.REGION_DISPLAY[e["region"]]
@@ -399,10 +466,31 @@ def textured_material(name, image):
     tex.image = image
     tex.interpolation = 'Linear'
     nt.links.new(tex.outputs["Color"], bsdf_input(bsdf, "Base Color"))
-    bsdf_input(bsdf, "Roughness").default_value = 0.6
-    bsdf_input(bsdf, "Specular").default_value = 0.3
-    bsdf_input(bsdf, "Metallic").default_value = 0.0
+    skin_shading(bsdf)
     return mat
+
+
+#: Skin: soft subsurface scattering (red scatters furthest), a broad, weak highlight.
+SKIN = {"Roughness": 0.55, "Specular": 0.25, "Metallic": 0.0, "Subsurface": 0.2,
+        "Coat": 0.0, "Sheen": 0.0, "Transmission": 0.0}
+SKIN_SUBSURFACE_RADIUS = (1.0, 0.35, 0.2)
+SKIN_SUBSURFACE_SCALE_M = 0.004
+
+
+def skin_shading(bsdf) -> None:
+    for name, value in SKIN.items():
+        try:
+            bsdf_input(bsdf, name).default_value = value
+        except KeyError:
+            pass
+    for name, value in (("Subsurface Radius", SKIN_SUBSURFACE_RADIUS),
+                        ("Subsurface Scale", SKIN_SUBSURFACE_SCALE_M)):
+        sock = bsdf.inputs.get(name)
+        if sock is not None:
+            sock.default_value = value
+    if hasattr(bsdf, "subsurface_method"):
+        bsdf.subsurface_method = 'RANDOM_WALK'
+
 
 
 def material_image(obj):
@@ -493,8 +581,8 @@ def cs_face_from_object(rec, obj):
     from facesketch.core.cartoon import CsFace
 
     if obj is None:
-        raise FaceSketchError("no CS-face chosen: pick a mesh in Cartoon > CS-face, or import "
-                              "one (Import CS-face / New CS-face)")
+        raise FaceSketchError("no cartoon face chosen: pick one in Cartoon > Cartoon face, or "
+                              "import one (Import / Import OBJ / New)")
     if obj.type != 'MESH':
         raise FaceSketchError(f"CS-face '{obj.name}' is not a mesh")
     me = obj.data
@@ -524,8 +612,39 @@ def add_cs_face_object(context, name, vertices_mm, rec, texture_img, where_x=-0.
     return obj
 
 
+# ---------------------------------------------------------------- poll: greyed out, and why
+def missing_step(context, needs=("sketch",)) -> str | None:
+    """Why an operator cannot run yet (shown in its tooltip), or None. Cheap: runs on redraw."""
+    scene = getattr(context, "scene", None)
+    if scene is None or not hasattr(scene, "facesketch"):
+        return "no scene"
+    if "sketch" in needs and sketch_object(scene, required=False) is None:
+        return "Import a sketch first (1. Sketch)"
+    if "landmarks" in needs and landmark_empties(scene, required=False) is None:
+        return "Place, load or detect the 83 landmarks first (2. Landmarks)"
+    if "cartoon" in needs and scene.facesketch.cartoon_object is None:
+        return "Choose a cartoon face first (Cartoon face: Import or New)"
+    if "face" in needs and not any(bpy.data.objects.get(n) is not None
+                                   for n in (bl.FACE_OBJECT, bl.CARTOON_OBJECT)):
+        return "Reconstruct the face first (4. Reconstruct)"
+    return None
+
+
+class _Needs:
+    """poll() from ``needs``; the reason goes into the tooltip (poll_message_set)."""
+    needs: tuple = ()
+
+    @classmethod
+    def poll(cls, context):
+        why = missing_step(context, cls.needs) if cls.needs else None
+        if why:
+            cls.poll_message_set(why)
+            return False
+        return True
+
+
 # ---------------------------------------------------------------- operator base
-class _Base:
+class _Base(_Needs):
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
@@ -560,6 +679,13 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
             obj = load_sketch(context, self.filepath)
         except ValueError as exc:
             raise FaceSketchError(str(exc)) from None
+        hidden = []
+        for o in enclosing_objects(context.scene, obj):
+            o.hide_set(True)
+            hidden.append(o.name)
+        if hidden:
+            self.report({'WARNING'}, f"hid {', '.join(hidden)}: it enclosed the sketch "
+                                     "(Alt+H shows it again)")
         # a camera or a detection belongs to the landmarks of the previous sketch
         s = context.scene.facesketch
         s.camera_json = ""
@@ -569,9 +695,10 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
 
 
 class FACESKETCH_OT_place_landmarks(_Base, bpy.types.Operator):
-    """Create the 83 landmark empties from the mean face, fitted to the sketch"""
+    """Put the 83 landmarks on the sketch where an average face has them, to drag into place"""
     bl_idname = "facesketch.place_landmarks"
     bl_label = "Place Landmarks"
+    needs = ("sketch",)
 
     def run(self, context):
         scene = context.scene
@@ -585,11 +712,12 @@ class FACESKETCH_OT_place_landmarks(_Base, bpy.types.Operator):
         set_landmarks_px(scene, sketch, empties, px, placed=[True] * 83)
         scene.facesketch.camera_json = ""
         scene.facesketch.landmark_source = ""
+        scene.facesketch.detection_confidence = -1.0  # no longer the detected landmarks
         self.report({'INFO'}, "83 landmarks placed from the mean face")
 
 
 class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
-    """Read an INTERFACE.md landmark file (pixels of the sketch image)"""
+    """Read the landmarks from a FaceSketch landmark file (.json)"""
     bl_idname = "facesketch.load_landmarks"
     bl_label = "Load Landmarks"
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
@@ -627,13 +755,15 @@ class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
         cam = bl.camera_dict(lf)
         scene.facesketch.camera_json = json.dumps(cam) if cam else ""
         scene.facesketch.landmark_source = path
+        scene.facesketch.detection_confidence = -1.0
         self.report({'INFO'}, f"{lf.placed} landmarks loaded from {os.path.basename(path)}")
 
 
 class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
-    """Write the landmarks as an INTERFACE.md landmark file"""
+    """Write the landmarks to a FaceSketch landmark file (.json)"""
     bl_idname = "facesketch.save_landmarks"
     bl_label = "Save Landmarks"
+    needs = ("sketch", "landmarks")
     bl_options = {'REGISTER'}  # writes a file only; the scene is not changed
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
@@ -653,8 +783,12 @@ class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
         lf = scene_landmark_file(context.scene, str(path))
         sketch = sketch_object(context.scene)
         src = sketch.data.filepath
+        gone = None
         if src:
             src = bpy.path.abspath(src)
+            if not os.path.isfile(src):
+                gone, src = src, ""  # deleted after the import: do not point at nothing
+        if src:
             try:
                 lf.image_path = os.path.relpath(src, path.parent)
             except ValueError:
@@ -662,14 +796,25 @@ class FACESKETCH_OT_save_landmarks(_FileOp, bpy.types.Operator):
         if not path.parent.is_dir():
             raise FaceSketchError(f"{path.parent}: no such folder")
         landmark_file.write(lf, path)
-        self.report({'INFO'}, f"{lf.placed} landmarks written to {path}")
+        if gone:
+            self.report({'WARNING'}, f"{lf.placed} landmarks written to {path}, without an image "
+                                     f"path: the sketch file {gone} no longer exists")
+        else:
+            self.report({'INFO'}, f"{lf.placed} landmarks written to {path}")
 
 
 class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
-    """Find the 83 landmarks in the sketch automatically (Active Shape Model) and move the
-    empties there for you to adjust"""
+    """Find the 83 landmarks in the sketch automatically, for you to adjust"""
     bl_idname = "facesketch.detect_landmarks"
     bl_label = "Detect Landmarks"
+    needs = ("sketch",)
+
+    @classmethod
+    def description(cls, context, properties):
+        if properties.from_landmarks:
+            return ("Snap the current landmarks onto the lines of the sketch: place or drag them "
+                    "roughly first")
+        return cls.__doc__
 
     from_landmarks: BoolProperty(
         name="Start from the landmarks", default=False,
@@ -714,6 +859,7 @@ class FACESKETCH_OT_mirror_landmarks(_Base, bpy.types.Operator):
     """Make the other side the mirror image of the selected landmarks (all left ones if none)"""
     bl_idname = "facesketch.mirror_landmarks"
     bl_label = "Mirror Landmarks"
+    needs = ("sketch", "landmarks")
 
     def run(self, context):
         scene = context.scene
@@ -755,9 +901,10 @@ class FACESKETCH_OT_set_skin_tone(_Base, bpy.types.Operator):
 
 
 class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
-    """Reconstruct the textured face from the landmarks (FaceSketch Face)"""
+    """Build the textured 3D face from the landmarks (FaceSketch Face)"""
     bl_idname = "facesketch.reconstruct"
     bl_label = "Reconstruct"
+    needs = ("sketch", "landmarks")
 
     def run(self, context):
         scene = context.scene
@@ -774,7 +921,7 @@ class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
 
 
 class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
-    """Create an editable CS-face from the mean face, to sculpt and paint"""
+    """Create a cartoon face to sculpt and paint, starting from the average face"""
     bl_idname = "facesketch.new_cs_face"
     bl_label = "New CS-Face"
 
@@ -789,7 +936,7 @@ class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
 
 
 class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
-    """Import a CS-face: an OBJ on the template topology with its texture beside it"""
+    """Import a cartoon face: an OBJ made from FaceSketch's face, with its texture beside it"""
     bl_idname = "facesketch.import_cs_face"
     bl_label = "Import CS-Face"
     filter_glob: StringProperty(default="*.obj", options={'HIDDEN'})
@@ -807,7 +954,7 @@ class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
 
 
 class FACESKETCH_OT_import_bundled_cs_face(_Base, bpy.types.Operator):
-    """Import the CS-face chosen in the bundled list"""
+    """Import the cartoon face chosen in the list"""
     bl_idname = "facesketch.import_bundled_cs_face"
     bl_label = "Import Bundled CS-Face"
 
@@ -820,9 +967,10 @@ class FACESKETCH_OT_import_bundled_cs_face(_Base, bpy.types.Operator):
 
 
 class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
-    """Build the cartoon face (FaceSketch Cartoon) from the landmarks and the CS-face"""
+    """Build the cartoon version of the sketched face (FaceSketch Cartoon)"""
     bl_idname = "facesketch.make_cartoon"
     bl_label = "Make Cartoon"
+    needs = ("sketch", "landmarks", "cartoon")
 
     def run(self, context):
         scene = context.scene
@@ -831,27 +979,148 @@ class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
         landmark_empties(scene)
         with _Progress(context) as progress:
             rec = reconstructor(context, progress)
-            cs = cs_face_from_object(rec, s.cartoon_object)
-            lf = scene_landmark_file(scene)
-            settings = settings_of(scene)
-            mode, weight = bl.cli_word(s.cartoon_mode), float(s.cartoon_weight)
-            try:
-                human = _session.get().solve(rec, lf, settings)
-                toon = _session.get().solve(rec, lf, settings, cartoon=(cs, mode, weight))
-            except ValueError as exc:
-                raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
-            img, _rep, synth = synthesize_texture(context, rec, human.landmarks3d, progress)
-            progress(0.97, "cartoon texture")
-            tex = synth.cartoon_texture(img, cs.texture, weight, bl.cli_word(s.cartoon_color))
-            image = image_from_array(bl.CARTOON_OBJECT + " Texture", tex)
-            obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, toon.vertices, rec,
-                              image, bl.CARTOON_OBJECT)
-        hp = face_placement(scene, rec, human.vertices)
-        cp = face_placement(scene, rec, toon.vertices)
-        cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(human.vertices, hp)
-                        + hp.translation[0] - cp.translation[0])
-        place_object(obj, sketch_object(scene), cp)
-        self.report({'INFO'}, f"{obj.name} built ({mode}, weight {weight:.2f})")
+            obj = build_cartoon(context, rec, progress)
+        self.report({'INFO'}, f"{obj.name} built ({bl.cli_word(s.cartoon_mode)}, weight "
+                              f"{s.cartoon_weight:.2f})")
+
+
+def build_cartoon(context, rec, progress=None, human_texture=None, synth=None):
+    """FaceSketch Cartoon (created or updated) from the scene's landmarks and cartoon face. With
+    ``human_texture`` (and its synthesizer) the human texture is not synthesised again (live
+    update, after a drag)."""
+    scene = context.scene
+    s = scene.facesketch
+    cs = cs_face_from_object(rec, s.cartoon_object)
+    lf = scene_landmark_file(scene)
+    settings = settings_of(scene)
+    mode, weight = bl.cli_word(s.cartoon_mode), float(s.cartoon_weight)
+    sess = _session.get()
+    keep = sess.last_solve
+    try:
+        human = sess.solve(rec, lf, settings)
+        toon = sess.solve(rec, lf, settings, cartoon=(cs, mode, weight))
+    except ValueError as exc:
+        raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
+    finally:
+        if keep is not None and human_texture is not None:
+            sess.last_solve = keep
+    if human_texture is None or synth is None:
+        human_texture, _rep, synth = synthesize_texture(context, rec, human.landmarks3d, progress)
+    if progress:
+        progress(0.97, "cartoon texture")
+    tex = synth.cartoon_texture(human_texture, cs.texture, weight, bl.cli_word(s.cartoon_color))
+    image = image_from_array(bl.CARTOON_OBJECT + " Texture", tex)
+    obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, toon.vertices, rec,
+                      image, bl.CARTOON_OBJECT)
+    hp = face_placement(scene, rec, human.vertices)
+    cp = face_placement(scene, rec, toon.vertices)
+    cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(human.vertices, hp)
+                    + hp.translation[0] - cp.translation[0])
+    place_object(obj, sketch_object(scene), cp)
+    obj["facesketch_cartoon_of"] = bl.FACE_OBJECT
+    return obj
+
+
+#: The exporters behind Export (glTF and FBX are add-ons a user can disable).
+EXPORTERS = {"GLTF": ("export_scene", "gltf", ".glb"), "FBX": ("export_scene", "fbx", ".fbx"),
+             "OBJ": ("wm", "obj_export", ".obj")}
+
+
+def exporter_available(fmt) -> bool:
+    module, name, _ext = EXPORTERS[fmt]
+    try:
+        getattr(getattr(bpy.ops, module), name).get_rna_type()
+    except (AttributeError, KeyError):
+        return False
+    return True
+
+
+def export_objects(scene):
+    """What Export writes: the face, then its cartoon (whichever exist)."""
+    return [o for o in (bpy.data.objects.get(bl.FACE_OBJECT), bpy.data.objects.get(bl.CARTOON_OBJECT))
+            if o is not None and o.type == 'MESH' and o.name in scene.objects]
+
+
+def export_layout(objects) -> list:
+    """World matrices for export: life size (1 unit = 1 m, no scale), the face at the origin
+    and the cartoon beside it (CARTOON_GAP face widths to the right)."""
+    out = []
+    x = 0.0
+    for k, o in enumerate(objects):
+        if k:
+            w = max(o.dimensions.x / max(o.matrix_world.to_scale().x, 1e-9), 0.05)
+            x += bl.CARTOON_GAP * w
+        out.append(Matrix.Translation((x, 0.0, 0.0)))
+    return out
+
+
+class FACESKETCH_OT_export_face(_FileOp, bpy.types.Operator):
+    """Export the face and its cartoon only, life size (1 unit = 1 m), transforms applied"""
+    bl_idname = "facesketch.export_face"
+    bl_label = "Export Face"
+    bl_options = {'REGISTER'}  # writes a file; the scene is restored
+    needs = ("face",)
+    format: bpy.props.EnumProperty(
+        name="Format", default="GLTF",
+        items=[("GLTF", "glTF 2.0", "glTF binary (.glb), or .gltf + files"),
+               ("FBX", "FBX", "Autodesk FBX (.fbx)"), ("OBJ", "Wavefront OBJ", "OBJ + MTL")])
+    filter_glob: StringProperty(default="*.glb;*.gltf;*.fbx;*.obj", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = "face" + EXPORTERS[self.format][2]
+        return super().invoke(context, event)
+
+    def run(self, context):
+        if not self.filepath:
+            raise FaceSketchError("no output file given")
+        if not exporter_available(self.format):
+            raise FaceSketchError(f"Blender's {self.format} exporter is not enabled "
+                                  "(Preferences > Add-ons)")
+        path = Path(bpy.path.abspath(self.filepath))
+        if not path.parent.is_dir():
+            raise FaceSketchError(f"{path.parent}: no such folder")
+        scene = context.scene
+        objs = export_objects(scene)
+        if not objs:
+            raise FaceSketchError("nothing to export: reconstruct the face first")
+        vl = context.view_layer
+        saved = [(o, o.matrix_world.copy(), o.hide_get(), o.hide_viewport) for o in objs]
+        selected = [o for o in vl.objects if o.select_get()]
+        active = vl.objects.active
+        try:
+            for o in vl.objects:
+                o.select_set(False)
+            for o, m in zip(objs, export_layout(objs)):
+                o.hide_set(False)
+                o.hide_viewport = False
+                o.matrix_world = m
+                o.select_set(True)
+            vl.objects.active = objs[0]
+            vl.update()
+            module, name, _ext = EXPORTERS[self.format]
+            op = getattr(getattr(bpy.ops, module), name)
+            if self.format == "GLTF":
+                fmt = 'GLTF_SEPARATE' if path.suffix.lower() == ".gltf" else 'GLB'
+                r = op(filepath=str(path), export_format=fmt, use_selection=True)
+            elif self.format == "FBX":
+                r = op(filepath=str(path), use_selection=True, object_types={'MESH'},
+                       apply_scale_options='FBX_SCALE_ALL', path_mode='COPY', embed_textures=True)
+            else:
+                r = op(filepath=str(path), export_selected_objects=True, apply_modifiers=True)
+        except RuntimeError as exc:
+            raise FaceSketchError(f"{path}: the exporter failed: {exc}") from None
+        finally:
+            for o, m, hidden, hv in saved:
+                o.matrix_world = m
+                o.hide_viewport = hv
+                o.hide_set(hidden)
+            for o in vl.objects:
+                o.select_set(o in selected)
+            vl.objects.active = active
+        if 'FINISHED' not in r:
+            raise FaceSketchError(f"{path}: the exporter did not finish ({r})")
+        self.report({'INFO'}, f"{', '.join(o.name for o in objs)} exported to {path}")
 
 
 CLASSES = (FACESKETCH_OT_import_sketch, FACESKETCH_OT_place_landmarks,
@@ -859,7 +1128,8 @@ CLASSES = (FACESKETCH_OT_import_sketch, FACESKETCH_OT_place_landmarks,
            FACESKETCH_OT_detect_landmarks, FACESKETCH_OT_mirror_landmarks,
            FACESKETCH_OT_load_model, FACESKETCH_OT_set_skin_tone, FACESKETCH_OT_reconstruct,
            FACESKETCH_OT_new_cs_face, FACESKETCH_OT_import_cs_face,
-           FACESKETCH_OT_import_bundled_cs_face, FACESKETCH_OT_make_cartoon)
+           FACESKETCH_OT_import_bundled_cs_face, FACESKETCH_OT_make_cartoon,
+           FACESKETCH_OT_export_face)
 
 
 register, unregister = bpy.utils.register_classes_factory(CLASSES)

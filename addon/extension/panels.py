@@ -26,6 +26,13 @@ class FACESKETCH_PT_sketch(_Panel, bpy.types.Panel):
             col.label(text=f"{sk.data.name}: {sk.data.size[0]} x {sk.data.size[1]} px", icon='IMAGE_DATA')
         else:
             col.label(text="No sketch yet")
+            return
+        # compare the drawing with the mesh
+        col = self.layout.column(align=True)
+        col.label(text="Show the face as:")
+        col.row(align=True).prop(s, "face_display", expand=True)
+        col.prop(s, "sketch_in_front")
+        col.prop(s, "sketch_opacity", slider=True, text="Opacity")
 
 
 class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
@@ -42,12 +49,13 @@ class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
         row.operator("facesketch.load_landmarks", icon='FILE_FOLDER', text="Load")
         row.operator("facesketch.save_landmarks", icon='FILE_TICK', text="Save")
         row = col.row(align=True)
-        row.operator("facesketch.detect_landmarks", icon='VIEWZOOM')
+        row.operator("facesketch.detect_landmarks", icon='VIEWZOOM', text="Detect")
         row.operator("facesketch.detect_landmarks", icon='EMPTY_DATA',
                      text="Refine").from_landmarks = True
         row = layout.row(align=True)
         row.prop(s, "mirror", icon='MOD_MIRROR')
         row.operator("facesketch.mirror_landmarks", text="Mirror Now")
+        layout.prop(s, "landmark_size", slider=True)
         coll = bpy.data.collections.get(bl.LANDMARK_COLLECTION)
         n = len(coll.objects) if coll else 0
         layout.label(text=f"{n} / 83 landmarks", icon='CHECKMARK' if n == 83 else 'INFO')
@@ -67,14 +75,20 @@ class FACESKETCH_PT_descriptors(_Panel, bpy.types.Panel):
     def draw(self, context):
         s = context.scene.facesketch
         layout = self.layout
-        layout.prop(s, "gender")
-        layout.prop(s, "ethnicity")
-        layout.prop(s, "skin_tone")
+        # labels above their fields: nothing is cut off at the default sidebar width
+        col = layout.column(align=True)
+        col.label(text="Gender:")
+        col.prop(s, "gender", text="")
+        col.label(text="Ethnicity:")
+        col.prop(s, "ethnicity", text="")
+        layout.label(text=f"Skin tone: {s.skin_tone}")
         if len(s.skin_swatches) == 10:
             grid = layout.grid_flow(row_major=True, columns=5, even_columns=True, align=True)
             for i, sw in enumerate(s.skin_swatches):
                 cell = grid.column(align=True)
-                cell.prop(sw, "color", text="")
+                swatch = cell.row()
+                swatch.enabled = False  # shows the tone; the number below selects it
+                swatch.prop(sw, "color", text="")
                 op = cell.operator("facesketch.set_skin_tone", text=str(i),
                                    depress=(i == s.skin_tone))
                 op.index = i
@@ -89,12 +103,17 @@ class FACESKETCH_PT_reconstruct(_Panel, bpy.types.Panel):
     def draw(self, context):
         s = context.scene.facesketch
         layout = self.layout
-        layout.prop(s, "method")
-        layout.prop(s, "projection")
+        col = layout.column(align=True)
+        col.label(text="Method:")
+        col.prop(s, "method", text="")
+        col.label(text="Sketch drawn as:")
+        col.prop(s, "projection", text="")
         layout.prop(s, "live_update", icon='PLAY')
         layout.operator("facesketch.reconstruct", icon='USER')
+        for text, icon in panel_live_status(context):
+            layout.label(text=text, icon=icon)
         t = _session.get().timings
-        if t:
+        if t and s.live_update:
             layout.label(text=f"last live re-solve: {t[-1]:.1f} ms")
 
 
@@ -123,13 +142,25 @@ class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
     bl_order = 5
 
     def draw(self, context):
+        from . import operators
+
         col = self.layout.column(align=True)
-        col.label(text="Select the face, then:")
-        for idname, text in (("export_scene.gltf", "glTF 2.0 (.glb/.gltf)"),
-                             ("export_scene.fbx", "FBX (.fbx)"),
-                             ("wm.obj_export", "Wavefront (.obj)")):
-            if _operator_exists(idname):  # glTF and FBX are add-ons the user can disable
-                col.operator(idname, text=text)
+        col.label(text="The face and its cartoon, life size:")
+        for fmt, text in (("GLTF", "glTF 2.0 (.glb)"), ("FBX", "FBX (.fbx)"),
+                          ("OBJ", "Wavefront (.obj)")):
+            if operators.exporter_available(fmt):  # glTF and FBX are add-ons one can disable
+                col.operator("facesketch.export_face", text=text, icon='EXPORT').format = fmt
+
+
+def panel_live_status(context):
+    """The Reconstruct panel's live-update lines: [(text, icon)]."""
+    from . import operators
+
+    s = context.scene.facesketch
+    st = bl.live_status(bool(s.live_update), bpy.data.objects.get(bl.FACE_OBJECT) is not None,
+                        _session.get().is_loaded(operators.model_dir(context)),
+                        bpy.data.objects.get(bl.CARTOON_OBJECT) is not None)
+    return [st] if st else []
 
 
 def _operator_exists(idname):

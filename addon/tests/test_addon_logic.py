@@ -281,3 +281,50 @@ def test_session_caches_the_model(model_dir):
     with pytest.raises(ValueError, match="not found"):
         s.reconstructor(model_dir / "missing")
     session.reset()
+
+
+# ---- positional landmark names (issue 12, trip 4)
+def test_landmark_names_by_position_mirror_and_side(entries):
+    names = bl.LANDMARK_NAMES
+    assert len(set(names)) == 83 and bl.landmark_name(5) == names[5]
+    perm = landmarks83.mirror_permutation(entries)
+    for i in range(83):  # a name's mirror partner has the mirrored name
+        assert bl.mirror_name(names[i]) == names[perm[i]], (i, names[i])
+    # .L is the subject's left = the image's right, in the example's landmarks
+    pts = np.array(json.loads((REPO / "data" / "example" / "sketch_landmarks.json").read_text())["points"])
+    mid = np.median(pts[:, 0])
+    for i, n in enumerate(names):
+        if ".L" in n:
+            assert pts[i, 0] > mid, n
+        if ".R" in n:
+            assert pts[i, 0] < mid, n
+    assert "mouth.outer.upper.L.2" in names
+    # upper points lie above (smaller image y) the lower ones of the same part
+    for part in ("eye", "brow", "mouth.outer", "mouth.inner"):
+        for side in ("L", "R"):
+            up = [i for i, n in enumerate(names) if n.startswith(f"{part}.upper.{side}")]
+            lo = [i for i, n in enumerate(names) if n.startswith(f"{part}.lower.{side}")]
+            assert pts[up, 1].mean() < pts[lo, 1].mean(), (part, side)
+
+
+def test_sketch_size_limits(tmp_path):
+    from facesketch.core import images
+    from facesketch.core.detect import MAX_SIDE
+
+    bl.check_sketch_limits("a.png", MAX_SIDE, 100)
+    with pytest.raises(ValueError, match="at most"):
+        bl.check_sketch_limits("a.png", MAX_SIDE + 1, 100)
+    with pytest.raises(ValueError, match="samples"):
+        bl.check_sketch_limits("a.png", 8192, 8192, 3)
+    p = tmp_path / "wide.png"
+    images.write_image(np.zeros((2, MAX_SIDE + 8, 3), np.float32), p)
+    with pytest.raises(ValueError, match=f"{MAX_SIDE + 8}x2"):
+        bl.check_sketch_header(p)
+    assert bl.check_sketch_header(REPO / "data" / "example" / "sketch.png") == (1024, 1024)
+
+
+def test_live_status_words():
+    assert bl.live_status(False, True, True) is None
+    assert "Reconstruct" in bl.live_status(True, True, False)[0]
+    assert "Reconstruct" in bl.live_status(True, False, False)[0]
+    assert "cartoon" in bl.live_status(True, True, True, has_cartoon=True)[0]

@@ -47,8 +47,7 @@ def test_results_structure_and_values(quick_run):
                 assert set(r["per_region_mm"]) == set(evaluate.REGIONS)
                 assert all(math.isfinite(v) and v > 0 for v in r["per_region_mm"].values())
                 sim = r["similarity_aligned"]
-                # a similarity has more freedom than a rigid motion (up to solver tolerance)
-                assert 0 < sim["mean_mm"] <= r["mean_mm"] + 1e-6
+                assert 0 < sim["mean_mm"] and math.isfinite(sim["mean_mm"])
     assert [g["name"] for g in doc["goals"]] == ["meshik / rbf", "meshik / mean", "meshik mean error"]
     assert all(isinstance(g["pass"], bool) for g in doc["goals"])
     assert sum(doc["region_vertices"].values()) == 2041
@@ -83,6 +82,27 @@ def test_error_of_truth_against_itself_is_zero(model_dir):
     sim, t = evaluate.aligned_errors(rec.fs, scaled, truth, True)
     assert rigid.mean() > 1.0
     assert sim.max() < 1e-6 and abs(t.scale - 1 / 1.05) < 1e-9
+
+
+def test_similarity_never_has_a_larger_rms_than_rigid(model_dir):
+    """Both alignments are least-squares optimal and a similarity includes every rigid motion,
+    so its root-mean-square error can only be smaller (the mean error can be larger)."""
+    from facesketch.core import evaluate, reconstruct
+
+    rec = reconstruct.Reconstructor(model_dir)
+    truth = np.load(model_dir / "dataset" / "heldout_vertices.npy")[0]
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        noisy = truth * rng.uniform(0.9, 1.1) + rng.normal(0, 2.0, truth.shape)
+        rigid, _ = evaluate.aligned_errors(rec.fs, noisy, truth, False)
+        sim, _ = evaluate.aligned_errors(rec.fs, noisy, truth, True)
+        assert np.sqrt((sim ** 2).mean()) <= np.sqrt((rigid ** 2).mean()) + 1e-9
+
+
+def test_the_landmark_files_carry_the_pixel_noise(quick_run):
+    _, doc = quick_run
+    measured = doc["protocol"]["measured_noise_rms_px"]["1px"]
+    assert 0.85 < measured < 1.15, measured
 
 
 def test_protocol_is_deterministic_and_nested():

@@ -13,6 +13,8 @@ DATA = Path(os.environ.get("FACESKETCH_DATA")
             or Path(__file__).resolve().parents[2].parent / "shared" / "data")
 if not (DATA / "ict_facekit" / "identity_deltas_f32.npy").is_file() or \
         not (DATA / "makehuman" / "base.obj").is_file():
+    if os.environ.get("FACESKETCH_REQUIRE_MODEL") == "1":  # under CTest a missing prerequisite fails
+        raise RuntimeError(f"open data not found at {DATA} (set $FACESKETCH_DATA)")
     pytest.skip(f"open data not found in {DATA}", allow_module_level=True)
 
 from facesketch.core import ict  # noqa: E402

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import _require
+
 from facesketch.core import landmarks83 as L
 from facesketch.core import paths
 
@@ -43,7 +45,7 @@ def template_doc():
 def template():
     data = paths.data_dir()
     if not (data / "makehuman" / "base.obj").is_file():
-        pytest.skip(f"open data not found at {data} (set $FACESKETCH_DATA)")
+        _require(f"open data not found at {data} (set $FACESKETCH_DATA)")
     from facesketch.core import template as T
     return T.build_template(data)
 

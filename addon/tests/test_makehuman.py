@@ -10,6 +10,8 @@ import pytest
 DATA = Path(os.environ.get("FACESKETCH_DATA")
             or Path(__file__).resolve().parents[2].parent / "shared" / "data")
 if not (DATA / "makehuman" / "targets").is_dir():
+    if os.environ.get("FACESKETCH_REQUIRE_MODEL") == "1":  # under CTest a missing prerequisite fails
+        raise RuntimeError(f"open data not found at {DATA} (set $FACESKETCH_DATA)")
     pytest.skip(f"open data not found at {DATA}", allow_module_level=True)
 
 from facesketch.core import makehuman as M  # noqa: E402

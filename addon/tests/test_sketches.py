@@ -375,7 +375,7 @@ def test_render_one_heldout_subject(tmp_path):
     try:
         blender = sk.find_blender()
     except FileNotFoundError as exc:
-        pytest.skip(str(exc))
+        _require(str(exc))
     md = model_dir()
     if not (md / "dataset" / "heldout_vertices.npy").is_file():
         _require(f"model not built at {md} (run tools/facesketch build-model)")

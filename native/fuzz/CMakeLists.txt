@@ -18,6 +18,12 @@ target_compile_definitions(facesketch_core_fuzz PUBLIC EIGEN_MPL2_ONLY)
 target_compile_options(facesketch_core_fuzz PUBLIC ${_sanitizers} -fsanitize=fuzzer-no-link
                        -fno-omit-frame-pointer -g -UNDEBUG -Wall -Wextra -Wpedantic)
 target_link_options(facesketch_core_fuzz PUBLIC ${_sanitizers})
+# Comparison tracing guides the fuzzer through the loader's and the PNG code's checks; in the
+# numeric code it only slows the hot loops (Eigen's index assertions) by 3x, so it is off there.
+file(GLOB _numeric_sources ${CMAKE_CURRENT_SOURCE_DIR}/../src/landmarks/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/../src/surface/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/../src/texture/*.cpp)
+set_source_files_properties(${_numeric_sources} PROPERTIES COMPILE_OPTIONS
+                            -fno-sanitize-coverage=trace-cmp)
 
 foreach(_target fuzz_model_loader fuzz_png_unfilter fuzz_detector_image)
   add_executable(${_target} ${_target}.cpp)
@@ -25,9 +31,6 @@ foreach(_target fuzz_model_loader fuzz_png_unfilter fuzz_detector_image)
   target_link_options(${_target} PRIVATE -fsanitize=fuzzer)
 endforeach()
 
-# The seed corpus writer: plain (uninstrumented) core.
+# The seed corpus writer (tools/fuzz.sh --update-corpus), on the same instrumented core.
 add_executable(make_fuzz_corpus make_fuzz_corpus.cpp)
-target_include_directories(make_fuzz_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../tests
-                           ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(make_fuzz_corpus PRIVATE facesketch_core)
-target_compile_options(make_fuzz_corpus PRIVATE -Wall -Wextra -Wpedantic)
+target_link_libraries(make_fuzz_corpus PRIVATE facesketch_core_fuzz)

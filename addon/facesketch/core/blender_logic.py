@@ -529,3 +529,89 @@ def median_ms(samples) -> float:
     s = sorted(samples)
     n = len(s)
     return float(s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2.0) * 1000.0
+
+
+# ---- landmark names by position (the key stays ``fs_index``; landmarks83.json's ids are kept
+# in ``fs_name``). Blender's convention: .L is the subject's left (+X, the image's right side).
+def _eye(side):
+    return (f"eye.corner.outer.{side}", f"eye.upper.{side}.3", f"eye.upper.{side}.2",
+            f"eye.upper.{side}.1", f"eye.corner.inner.{side}", f"eye.lower.{side}.1",
+            f"eye.lower.{side}.2", f"eye.lower.{side}.3")
+
+
+def _brow(side):
+    return (f"brow.end.outer.{side}", f"brow.upper.{side}.3", f"brow.upper.{side}.2",
+            f"brow.upper.{side}.1", f"brow.end.inner.{side}") + tuple(
+        f"brow.lower.{side}.{k}" for k in range(1, 6))
+
+
+LANDMARK_NAMES = (
+    _eye("L") + _eye("R") + _brow("L") + _brow("R")
+    + ("nose.bridge.R.1", "nose.bridge.R.2", "nose.bridge.R.3", "nose.wing.R", "nose.nostril.R",
+       "nose.base", "nose.nostril.L", "nose.wing.L", "nose.bridge.L.3", "nose.bridge.L.2",
+       "nose.bridge.L.1", "nose.tip")
+    + ("mouth.corner.R", "mouth.outer.upper.R.2", "mouth.outer.upper.R.1", "mouth.outer.upper.mid",
+       "mouth.outer.upper.L.1", "mouth.outer.upper.L.2", "mouth.corner.L",
+       "mouth.outer.lower.L.2", "mouth.outer.lower.L.1", "mouth.outer.lower.mid",
+       "mouth.outer.lower.R.1", "mouth.outer.lower.R.2",
+       "mouth.inner.corner.R", "mouth.inner.upper.R", "mouth.inner.upper.mid",
+       "mouth.inner.upper.L", "mouth.inner.corner.L", "mouth.inner.lower.L",
+       "mouth.inner.lower.mid", "mouth.inner.lower.R")
+    + tuple(f"outline.R.{k}" for k in range(7, 0, -1)) + ("outline.chin",)
+    + tuple(f"outline.L.{k}" for k in range(1, 8)))
+assert len(LANDMARK_NAMES) == 83 and len(set(LANDMARK_NAMES)) == 83
+
+
+def landmark_name(index: int) -> str:
+    """The positional name of landmark ``index`` (e.g. ``mouth.outer.upper.L.2``)."""
+    return LANDMARK_NAMES[index]
+
+
+def mirror_name(name: str) -> str:
+    """The name of the mirror partner: .L <-> .R (midline names are their own partner)."""
+    parts = name.split(".")
+    return ".".join({"L": "R", "R": "L"}.get(p, p) for p in parts)
+
+
+# ---- imported sketch size limits (as the CLI: detect.MAX_SIDE per side, images.MAX_SAMPLES)
+def check_sketch_header(path) -> tuple[int, int] | None:
+    """(width, height) from the image file's header, ValueError when it is over the CLI's
+    limits; None when this installation cannot read the header (the size is then checked on
+    the loaded image by ``check_image_size``)."""
+    from . import images
+
+    try:
+        w, h, c = images.read_image_size(str(path))
+    except ValueError as exc:
+        if "reads PNG only" in str(exc):
+            return None
+        raise
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the image header ({exc})") from None
+    check_sketch_limits(path, w, h, c)
+    return int(w), int(h)
+
+
+def check_sketch_limits(path, w: int, h: int, c: int = 1) -> None:
+    from . import images
+    from .detect import MAX_SIDE
+
+    if max(w, h) > MAX_SIDE or w * h * c > images.MAX_SAMPLES:
+        raise ValueError(f"{path}: the sketch is {w}x{h} pixels; at most {MAX_SIDE} pixels per "
+                         f"side and {images.MAX_SAMPLES} samples (width x height x channels) are "
+                         "accepted: scale it down first")
+
+
+# ---- what the panel says about live update
+def live_status(live_update: bool, has_face: bool, model_loaded: bool,
+                has_cartoon: bool = False) -> tuple[str, str] | None:
+    """(text, icon) for the Reconstruct panel, or None when there is nothing to say."""
+    if not live_update:
+        return None
+    if not has_face:
+        return ("Press Reconstruct to start live update", 'INFO')
+    if not model_loaded:
+        return ("Live update paused: press Reconstruct", 'ERROR')
+    if has_cartoon:
+        return ("The cartoon follows when you stop dragging", 'INFO')
+    return ("Live: drag a landmark", 'CHECKMARK')

@@ -282,6 +282,9 @@ def cmd_reconstruct(args) -> int:
         result = pipeline.run(rec, request)
     except ValueError as exc:
         raise CliError(f"{args.landmarks}: {exc}") from exc
+    except RuntimeError as exc:  # the solver's Error: diverged, singular, ...
+        raise CliError(f"{args.landmarks}: {one_line(exc)}; the landmarks may not be a frontal "
+                       "face: check their positions, or try --method rbf") from None
     head = {"format": "facesketch.report", "version": 1,
             "input": str(Path(args.landmarks).resolve()), "model_file": str(rec.model_file)}
     result.report["timings_ms"] = {"load": round((t_load - t0) * 1000.0, 3),

@@ -21,6 +21,7 @@ alignment (with scale) is reported beside it as a diagnostic, with the fitted si
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -171,6 +172,9 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
     dist_ratio = {k: np.full(n, np.nan) for k in err}
     keep = {}           # reconstructions for the Fig. 2 figure (1 px, camera known)
     subjects_out = []
+    # The pixel noise actually added to the landmark files, per noise level (RMS per
+    # coordinate): the protocol's check that the files are the noisy ones.
+    noise_sq = {sg: [0.0, 0] for sg in noises}
     t_rec = 0.0
     n_rec = 0
     for i in range(n):
@@ -190,6 +194,8 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
             "landmarks_inside_image": inside})
         for sg in noises:
             pts = uv + sg * p["unit_noise"]
+            noise_sq[sg][0] += float(((pts - uv) ** 2).sum())
+            noise_sq[sg][1] += pts.size
             for c in CAMERAS:
                 camera = ({"model": "perspective", "focal_length_px": p["focal_length_px"],
                            "principal_point": list(PRINCIPAL_POINT)} if c == "camera_known" else None)
@@ -250,6 +256,8 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
             "camera_distance_mm": list(DISTANCE_MM), "camera_offset_mm": OFFSET_MM,
             "focal_length": f"{FACE_FILL} * {IMAGE_SIDE} * D / {FACE_HEIGHT_MM:g} px",
             "noise_px": list(noises),
+            "measured_noise_rms_px": {noise_key(sg): round(math.sqrt(v[0] / max(v[1], 1)), 4)
+                                      for sg, v in noise_sq.items()},
             "camera_known": "perspective camera with the true focal length and principal point in the file",
             "camera_unknown": f"no camera in the file: perspective, f = {_lf.DEFAULT_FOCAL_FACTOR:g} x "
                               f"{IMAGE_SIDE} px, principal point = image centre",

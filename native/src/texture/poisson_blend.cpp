@@ -7,6 +7,7 @@
 #include <Eigen/SparseCore>
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -71,16 +72,21 @@ void ldlt_solve_in_place(const SparseMatrix& L, const Eigen::VectorXd& D, Rows& 
   }
 }
 
-}  // namespace
+// What one solve allocates, kept per thread so the next solve (a texture blends four regions)
+// reuses memory that is already mapped instead of faulting fresh pages; released after a system
+// larger than kKeepUnknowns so a big texture does not pin its factor.
+struct Workspace {
+  std::vector<int> index, px, py, component, stack;
+  std::vector<char> has_dirichlet;
+  SparseMatrix lower, upper;
+  Eigen::MatrixXd rhs;
+  Rows x, solution;
+  Eigen::SimplicialLDLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> ldlt;
+};
+constexpr int kKeepUnknowns = 1 << 16;
 
-void poisson_blend_into(const float* base, const float* guidance, int w, int h, int nc,
-                        const unsigned char* mask, const unsigned char* valid, float* out) {
-  if (w < 0 || h < 0 || nc < 0)
-    throw std::invalid_argument("poisson_blend: negative dimensions");
-  const size_t texels = static_cast<size_t>(w) * h;
-  if (out != base) std::copy(base, base + texels * nc, out);
-  if (texels == 0 || nc == 0) return;
-
+void solve(const float* base, const float* guidance, int w, int h, int nc,
+           const unsigned char* mask, const unsigned char* valid, float* out, Workspace& ws) {
   const auto is_valid = [&](int x, int y) {
     return x >= 0 && y >= 0 && x < w && y < h &&
            (valid == nullptr || valid[static_cast<size_t>(y) * w + x] != 0);
@@ -108,8 +114,11 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
   const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
 
   // Unknown indices in raster order within the bounding box (−1 outside Ω).
-  std::vector<int> index(static_cast<size_t>(bw) * bh, -1);
-  std::vector<int> px, py;
+  std::vector<int>& index = ws.index;
+  std::vector<int>&px = ws.px, &py = ws.py;
+  index.assign(static_cast<size_t>(bw) * bh, -1);
+  px.clear();
+  py.clear();
   for (int y = y0; y <= y1; ++y)
     for (int x = x0; x <= x1; ++x) {
       const size_t i = static_cast<size_t>(y) * w + x;
@@ -126,10 +135,42 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
   };
   static constexpr int kDx[4] = {1, -1, 0, 0}, kDy[4] = {0, 0, 1, -1};
 
+  // Every value the system reads must be finite: the guidance on Ω and its valid neighbours, the
+  // base on the Dirichlet neighbours. If the base also equals the guidance on every Dirichlet
+  // neighbour, f = g satisfies every equation (and the isolated components' f = g), so the
+  // unique solution is the guidance itself: no system to solve.
+  bool guidance_is_solution = true;
+  for (int p = 0; p < n; ++p) {
+    const int x = px[p], y = py[p];
+    for (int c = 0; c < nc; ++c) check_finite(at(guidance, x, y, c));
+    for (int k = 0; k < 4; ++k) {
+      const int qx = x + kDx[k], qy = y + kDy[k];
+      if (!is_valid(qx, qy)) continue;
+      const bool dirichlet = unknown(qx, qy) < 0;
+      for (int c = 0; c < nc; ++c) {
+        const float gq = at(guidance, qx, qy, c);
+        check_finite(gq);
+        if (dirichlet) {
+          const float fq = at(base, qx, qy, c);
+          check_finite(fq);
+          guidance_is_solution = guidance_is_solution && fq == gq;
+        }
+      }
+    }
+  }
+  if (guidance_is_solution) {
+    for (int p = 0; p < n; ++p)
+      for (int c = 0; c < nc; ++c)
+        out[(static_cast<size_t>(py[p]) * w + px[p]) * nc + c] = at(guidance, px[p], py[p], c);
+    return;
+  }
+
   // Connected components of Ω (4-neighbours) and whether each touches a Dirichlet texel.
-  std::vector<int> component(n, -1);
-  std::vector<char> has_dirichlet;
-  std::vector<int> stack;
+  std::vector<int>& component = ws.component;
+  std::vector<char>& has_dirichlet = ws.has_dirichlet;
+  std::vector<int>& stack = ws.stack;
+  component.assign(n, -1);
+  has_dirichlet.clear();
   for (int s = 0; s < n; ++s) {
     if (component[s] >= 0) continue;
     const int c = static_cast<int>(has_dirichlet.size());
@@ -155,20 +196,18 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
 
   // Normal equations: Σ_{q ∈ N(p)} (f_p − f_q) = Σ_{q ∈ N(p)} (g_p − g_q), f_q = base_q off Ω.
   // The lower triangle, built column by column (rows p, then its right and lower neighbours in Ω:
-  // sorted, as setFromTriplets would leave them), and the full symmetric pattern for the
-  // ordering.
-  SparseMatrix lower(n, n);
+  // sorted, as setFromTriplets would leave them).
+  SparseMatrix& lower = ws.lower;
+  lower.resize(n, n);
   lower.reserve(Eigen::VectorXi::Constant(n, 3));
-  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, nc);
+  Eigen::MatrixXd& rhs = ws.rhs;
+  rhs.setZero(n, nc);
   for (int p = 0; p < n; ++p) {
     const int x = px[p], y = py[p];
     const bool isolated = !has_dirichlet[component[p]];
     double diagonal = isolated ? kIsolatedWeight : 0.0;
-    for (int c = 0; c < nc; ++c) {
-      const float g = at(guidance, x, y, c);
-      check_finite(g);
-      if (isolated) rhs(p, c) += kIsolatedWeight * g;
-    }
+    if (isolated)
+      for (int c = 0; c < nc; ++c) rhs(p, c) += kIsolatedWeight * at(guidance, x, y, c);
     int below[2], nb = 0;
     for (int k = 0; k < 4; ++k) {
       const int qx = x + kDx[k], qy = y + kDy[k];
@@ -177,14 +216,8 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
       const int q = unknown(qx, qy);
       if (q > p) below[nb++] = q;  // right (k = 0) before lower (k = 2): ascending
       for (int c = 0; c < nc; ++c) {
-        const float gq = at(guidance, qx, qy, c);
-        check_finite(gq);
-        double b = static_cast<double>(at(guidance, x, y, c)) - gq;
-        if (q < 0) {
-          const float fq = at(base, qx, qy, c);
-          check_finite(fq);
-          b += fq;
-        }
+        double b = static_cast<double>(at(guidance, x, y, c)) - at(guidance, qx, qy, c);
+        if (q < 0) b += at(base, qx, qy, c);
         rhs(p, c) += b;
       }
     }
@@ -199,21 +232,37 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
   Permutation pinv;
   Eigen::AMDOrdering<int>()(lower.selfadjointView<Eigen::Lower>(), pinv);
   const Permutation perm = pinv.inverse();
-  SparseMatrix upper(n, n);
+  SparseMatrix& upper = ws.upper;
+  upper.resize(n, n);
   upper.selfadjointView<Eigen::Upper>() = lower.selfadjointView<Eigen::Lower>().twistedBy(perm);
-  Eigen::SimplicialLDLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> ldlt;
-  ldlt.compute(upper);
-  if (ldlt.info() != Eigen::Success)
+  ws.ldlt.compute(upper);
+  if (ws.ldlt.info() != Eigen::Success)
     throw Error("poisson_blend: factorisation of the " + std::to_string(n) +
                 "-texel Poisson system failed");
-  Rows x = perm * rhs;
-  ldlt_solve_in_place(ldlt.matrixL().nestedExpression(), ldlt.vectorD(), x);
-  const Rows solution = pinv * x;
-  if (!solution.allFinite()) throw Error("poisson_blend: the Poisson solve failed");
+  ws.x = perm * rhs;
+  ldlt_solve_in_place(ws.ldlt.matrixL().nestedExpression(), ws.ldlt.vectorD(), ws.x);
+  ws.solution = pinv * ws.x;
+  if (!ws.solution.allFinite()) throw Error("poisson_blend: the Poisson solve failed");
 
   for (int p = 0; p < n; ++p)
     for (int c = 0; c < nc; ++c)
-      out[(static_cast<size_t>(py[p]) * w + px[p]) * nc + c] = static_cast<float>(solution(p, c));
+      out[(static_cast<size_t>(py[p]) * w + px[p]) * nc + c] =
+          static_cast<float>(ws.solution(p, c));
+}
+
+}  // namespace
+
+void poisson_blend_into(const float* base, const float* guidance, int w, int h, int nc,
+                        const unsigned char* mask, const unsigned char* valid, float* out) {
+  if (w < 0 || h < 0 || nc < 0)
+    throw std::invalid_argument("poisson_blend: negative dimensions");
+  const size_t texels = static_cast<size_t>(w) * h;
+  if (out != base) std::copy(base, base + texels * nc, out);
+  if (texels == 0 || nc == 0) return;
+  thread_local std::unique_ptr<Workspace> kept;
+  std::unique_ptr<Workspace> ws = kept ? std::move(kept) : std::make_unique<Workspace>();
+  solve(base, guidance, w, h, nc, mask, valid, out, *ws);  // on an exception ws is released
+  if (ws->px.size() <= static_cast<size_t>(kKeepUnknowns)) kept = std::move(ws);
 }
 
 Image poisson_blend(const Image& base, const Image& guidance,
