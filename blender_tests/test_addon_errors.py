@@ -26,7 +26,8 @@ def expect_error(name, call, words=()):
         msg = ""
     after = counts()
     c.equal(r, {'CANCELLED'}, f"{name}: result")
-    c.check(msg.startswith("Error:"), f"{name}: no ERROR report ({msg!r})")
+    # an ERROR report, or (for a step that cannot run yet) the poll() failure with its reason
+    c.check(msg.startswith("Error:") or ".poll()" in msg, f"{name}: no ERROR report ({msg!r})")
     for w in words:
         c.check(w.lower() in msg.lower(), f"{name}: message lacks {w!r}: {msg!r}")
     c.equal(after, before, f"{name}: scene changed (objects, collections, images, meshes, materials)")
@@ -81,7 +82,7 @@ cube_obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3
 expect_error("import_cs_face(wrong topology)", lambda: ops.import_cs_face(filepath=str(cube_obj)),
              ["topology"])
 expect_error("import_cs_face(missing)", lambda: ops.import_cs_face(filepath=str(tmp / "none.obj")))
-expect_error("make_cartoon(no CS-face)", lambda: ops.make_cartoon(), ["CS-face"])
+expect_error("make_cartoon(no cartoon face)", lambda: ops.make_cartoon(), ["cartoon face"])
 bpy.ops.mesh.primitive_monkey_add()
 monkey = bpy.context.active_object
 bpy.context.scene.facesketch.cartoon_object = monkey

@@ -37,7 +37,7 @@ def world_vertices():
 
 empties = facesketch.operators.landmark_empties(scene)
 names = [o.name for o in empties]
-i = names.index("mouth_0")  # a mouth corner (subject's left)
+i = [o["fs_name"] for o in empties].index("mouth_0")  # a mouth corner (subject's right)
 perm = sess.mirror_permutation()
 j = int(perm[i])
 scene.facesketch.mirror = True

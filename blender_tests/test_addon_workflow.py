@@ -36,7 +36,11 @@ def check_scene(where):
     empties = sorted([o for o in coll.objects if o.type == 'EMPTY'], key=lambda o: o["fs_index"])
     c.equal(len(empties), 83, f"{where}: landmark empties")
     if len(empties) == 83:
-        c.equal([o.name for o in empties], [e["name"] for e in lm_doc], f"{where}: empty names")
+        # named by position (mouth.outer.upper.L.2); landmarks83.json's id kept in fs_name
+        c.equal([o.name for o in empties], list(facesketch.core.blender_logic.LANDMARK_NAMES),
+                f"{where}: empty names")
+        c.equal([o["fs_name"] for o in empties], [e["name"] for e in lm_doc],
+                f"{where}: empty fs_name")
         c.equal([o["fs_region"] for o in empties], [e["region"] for e in lm_doc],
                 f"{where}: empty regions")
     for name in ("FaceSketch Face", "FaceSketch Cartoon"):

@@ -47,6 +47,9 @@ c.equal(ops.import_cs_face(filepath=str(REPO / "data" / "cartoon" / "toon" / "fa
         {'FINISHED'}, "import_cs_face")
 c.equal(ops.make_cartoon(), {'FINISHED'}, "make_cartoon")
 c.check(bpy.data.objects.get("FaceSketch Cartoon") is not None, "FaceSketch Cartoon built")
+n_obj = len(bpy.data.objects)
+c.equal(ops.new_cs_face(), {'FINISHED'}, "new_cs_face (a sculptable copy of the mean face)")
+c.equal(len(bpy.data.objects), n_obj + 1, "new_cs_face adds one object")
 
 # Live update: move one landmark; the handler re-solves (timers do not run in background, so
 # the timer's body is called directly, as test_addon_live_update does).

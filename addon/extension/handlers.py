@@ -126,7 +126,8 @@ def live_retexture(context=None, scene=None):
 def follow_cartoon(ctx, rec, human_texture, synth):
     """The cartoon made from the face follows it once the drag ends (surface and texture)."""
     toon = bpy.data.objects.get(bl.CARTOON_OBJECT)
-    if toon is None or ctx.scene.facesketch.cartoon_object is None:
+    s = ctx.scene.facesketch
+    if toon is None or s.cartoon_object is None or not s.cartoon_follows:
         return False
     ops.build_cartoon(ctx, rec, None, human_texture, synth)
     return True

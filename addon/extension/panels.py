@@ -108,7 +108,10 @@ class FACESKETCH_PT_reconstruct(_Panel, bpy.types.Panel):
         col.prop(s, "method", text="")
         col.label(text="Sketch drawn as:")
         col.prop(s, "projection", text="")
-        layout.prop(s, "live_update", icon='PLAY')
+        row = layout.row(align=True)
+        row.prop(s, "live_update", icon='PLAY')
+        if bpy.data.objects.get(bl.CARTOON_OBJECT) is not None:
+            row.prop(s, "cartoon_follows", text="Cartoon", toggle=True)
         layout.operator("facesketch.reconstruct", icon='USER')
         for text, icon in panel_live_status(context):
             layout.label(text=text, icon=icon)
@@ -159,7 +162,8 @@ def panel_live_status(context):
     s = context.scene.facesketch
     st = bl.live_status(bool(s.live_update), bpy.data.objects.get(bl.FACE_OBJECT) is not None,
                         _session.get().is_loaded(operators.model_dir(context)),
-                        bpy.data.objects.get(bl.CARTOON_OBJECT) is not None)
+                        bpy.data.objects.get(bl.CARTOON_OBJECT) is not None,
+                        bool(s.cartoon_follows))
     return [st] if st else []
 
 

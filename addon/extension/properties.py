@@ -90,6 +90,10 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
     live_update: BoolProperty(name="Live update", default=False, update=_live_update_changed,
                               description="Reshape the face while you drag landmarks (after the "
                                           "first Reconstruct); the skin is redone when you stop")
+    cartoon_follows: BoolProperty(
+        name="Cartoon follows", default=False,
+        description="Rebuild the cartoon too when you stop dragging a landmark (takes about 2 s "
+                    "each time); off: press Make Cartoon when you are done")
     landmark_size: FloatProperty(name="Marker size", default=0.6, min=0.1, max=3.0,
                                  update=_landmark_size_changed,
                                  description="How big the landmark markers are drawn")

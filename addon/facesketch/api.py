@@ -77,6 +77,18 @@ class FaceSketch:
     """A loaded model: detect landmarks in sketches and reconstruct faces, many times over."""
 
     def __init__(self, model: os.PathLike | str | None = None):
+        """``model``: a model bundle folder (the installed extension's ``model/`` folder, or
+        ``build/model/bundle`` of a source build); default ``$FACESKETCH_MODEL``."""
+        from .core import bundle as _bundle
+
+        if not model and not os.environ.get("FACESKETCH_MODEL"):
+            from .core.paths import model_dir
+
+            if not (model_dir() / _bundle.SUBDIR / _bundle.MANIFEST).is_file():
+                raise _bundle.BundleError(
+                    "no model bundle given: pass FaceSketch(path) with a bundle folder (the "
+                    "FaceSketch extension's model/ folder, or build/model/bundle of a source "
+                    "build) or set $FACESKETCH_MODEL")
         self._rec = _reconstruct.Reconstructor(model)
         self._detector = None
 
@@ -95,7 +107,14 @@ class FaceSketch:
             name = Path(image).name
             pixels = _images.read_image(image)
         else:
-            name, pixels = "<array>", np.ascontiguousarray(image, np.float32)
+            a = np.asarray(image)
+            if a.dtype == np.uint8:  # 0..255 -> 0..1 (as an 8-bit image file reads)
+                a = a / 255.0
+            elif a.dtype == np.uint16:
+                a = a / 65535.0
+            elif not np.issubdtype(a.dtype, np.floating):
+                raise ValueError(f"image arrays must be float 0..1, uint8 or uint16, got {a.dtype}")
+            name, pixels = "<array>", np.ascontiguousarray(a, np.float32)
         observed = None
         if initial is not None:
             lf0 = read_landmarks(initial, image_size=(pixels.shape[1], pixels.shape[0]))

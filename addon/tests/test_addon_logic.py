@@ -327,4 +327,5 @@ def test_live_status_words():
     assert bl.live_status(False, True, True) is None
     assert "Reconstruct" in bl.live_status(True, True, False)[0]
     assert "Reconstruct" in bl.live_status(True, False, False)[0]
-    assert "cartoon" in bl.live_status(True, True, True, has_cartoon=True)[0]
+    assert "follows" in bl.live_status(True, True, True, has_cartoon=True)[0]
+    assert "does not follow" in bl.live_status(True, True, True, True, cartoon_follows=False)[0]

@@ -604,7 +604,7 @@ def check_sketch_limits(path, w: int, h: int, c: int = 1) -> None:
 
 # ---- what the panel says about live update
 def live_status(live_update: bool, has_face: bool, model_loaded: bool,
-                has_cartoon: bool = False) -> tuple[str, str] | None:
+                has_cartoon: bool = False, cartoon_follows: bool = True) -> tuple[str, str] | None:
     """(text, icon) for the Reconstruct panel, or None when there is nothing to say."""
     if not live_update:
         return None
@@ -613,5 +613,6 @@ def live_status(live_update: bool, has_face: bool, model_loaded: bool,
     if not model_loaded:
         return ("Live update paused: press Reconstruct", 'ERROR')
     if has_cartoon:
-        return ("The cartoon follows when you stop dragging", 'INFO')
+        return (("The cartoon follows when you stop dragging" if cartoon_follows else
+                 "The cartoon does not follow: Make Cartoon again"), 'INFO')
     return ("Live: drag a landmark", 'CHECKMARK')

@@ -35,6 +35,8 @@ EXTENSION_SRC = REPO_DIR / "addon" / "extension"
 #: The project's own data files the runtime reads (copied into the wheel's facesketch/data).
 DATA_FILES = ("landmarks83.json", "template.json")
 DATA_DIRS = ("cartoon", "example")
+#: Test fixtures under DATA_DIRS that the runtime never reads.
+DATA_EXCLUDE = ("example/heldout_sketches",)
 #: The extension may not be larger than this (the extension issue's limit).
 MAX_ZIP_BYTES = 100 * 1024 * 1024
 
@@ -109,8 +111,10 @@ def _package_entries() -> list[tuple[str, Path]]:
         entries.append((f"facesketch/data/{name}", data / name))
     for d in DATA_DIRS:
         for p in sorted((data / d).rglob("*")):
-            if p.is_file() and "__pycache__" not in p.parts:
-                entries.append((f"facesketch/data/{p.relative_to(data).as_posix()}", p))
+            rel = p.relative_to(data).as_posix()
+            if p.is_file() and "__pycache__" not in p.parts and \
+                    not any(rel.startswith(x + "/") for x in DATA_EXCLUDE):
+                entries.append((f"facesketch/data/{rel}", p))
     return entries
 
 

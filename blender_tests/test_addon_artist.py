@@ -1,0 +1,140 @@
+"""Blender scenario: what a first-time artist trips over (issue 12), in the default scene.
+
+1 the default cube is hidden (with a WARNING) when a sketch is imported inside it; 3 Marker size
+resizes the landmark empties; 8 Place Landmarks clears the "detected, confidence" label;
+5 skin-tone swatches are read-only (a number selects the tone); 4 words: positional landmark
+names with fs_index as the key, item descriptions, Refine's own tooltip, steps that cannot run
+yet greyed out by poll() with the reason, no jargon in tooltips; 2 overlay: face as wire, the
+sketch in front and its opacity; 10 the skin material (subsurface, roughness, weak specular).
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bpy  # noqa: E402
+from fs_addon_util import EXAMPLE, Checks, install_addon  # noqa: E402
+
+c = Checks("addon artist")
+tmp, facesketch = install_addon()
+ops_mod = facesketch.operators
+bl = facesketch.core.blender_logic
+scene = bpy.context.scene
+s = scene.facesketch
+op = bpy.ops.facesketch
+
+# 4: greyed out until possible, with the reason (poll_message_set; bpy.ops raises with it)
+for name, word in (("place_landmarks", "sketch"), ("reconstruct", "sketch"),
+                   ("save_landmarks", "sketch"), ("make_cartoon", "sketch")):
+    c.check(not getattr(op, name).poll(), f"{name} is not greyed out without a sketch")
+    try:
+        getattr(op, name)()
+        msg = ""
+    except RuntimeError as exc:
+        msg = str(exc)
+    c.check(word in msg.lower(), f"{name} without a sketch: the reason is missing ({msg!r})")
+
+# 1: the default cube encloses the sketch
+cube = bpy.data.objects.get("Cube")
+c.check(cube is not None and cube.visible_get(), "the default scene has no visible Cube")
+c.equal(op.import_sketch(filepath=str(EXAMPLE / "sketch.png")), {'FINISHED'}, "import_sketch")
+c.check(cube is None or not cube.visible_get(), "the default cube still hides the sketch")
+c.check(cube is None or cube.name in bpy.data.objects, "the cube was deleted, not hidden")
+c.check(op.place_landmarks.poll(), "place_landmarks still greyed out with a sketch")
+c.check(not op.reconstruct.poll(), "reconstruct not greyed out without landmarks")
+
+# 8: a detection's confidence label goes away with Place Landmarks
+s.detection_confidence = 0.98
+c.equal(op.place_landmarks(), {'FINISHED'}, "place_landmarks")
+c.check(s.detection_confidence < 0, f"stale detection confidence {s.detection_confidence}")
+c.check(op.reconstruct.poll(), "reconstruct greyed out with 83 landmarks")
+
+# 4: names by position, fs_index the key
+empties = ops_mod.landmark_empties(scene)
+names = [o.name for o in empties]
+c.equal(names, list(bl.LANDMARK_NAMES), "landmark empty names")
+c.check("mouth.outer.upper.L.2" in names, "no mouth.outer.upper.L.2")
+c.equal([o["fs_index"] for o in empties], list(range(83)), "fs_index")
+
+# 3: marker size
+sizes = {round(o.empty_display_size, 6) for o in empties}
+s.landmark_size = 0.5
+small = {round(o.empty_display_size, 6) for o in empties}
+c.check(len(small) == 1 and abs(max(small) / max(sizes) - 0.5 / 0.6) < 1e-3,
+        f"Marker size did not shrink the empties: {sizes} -> {small}")
+s.landmark_size = 1.0
+
+# 4: words
+props = facesketch.core  # noqa: F841
+rna = type(s).bl_rna.properties
+for key in ("gender", "ethnicity", "method", "projection", "cartoon_mode", "cartoon_color"):
+    for item in rna[key].enum_items:
+        c.check(item.description and item.description != item.name,
+                f"{key} item {item.identifier} has no description")
+jargon = ("GMM", "Eq. 5", "CS-face", "landmark file's camera", "INTERFACE")
+texts = [p.description for p in rna] + [i.description for p in rna if p.type == 'ENUM'
+                                        for i in p.enum_items]
+for cls in ops_mod.CLASSES:
+    texts.append(cls.__doc__ or "")
+for t in texts:
+    for j in jargon:
+        c.check(j not in t, f"tooltip jargon {j!r}: {t!r}")
+det = ops_mod.FACESKETCH_OT_detect_landmarks
+
+
+class _P:
+    from_landmarks = True
+
+
+refine = det.description(bpy.context, _P())
+_P.from_landmarks = False
+detect = det.description(bpy.context, _P())
+c.check(refine and refine != detect, f"Refine shows Detect's tooltip: {refine!r}")
+
+# 5: swatches select, they are not edited
+c.equal(op.load_model(), {'FINISHED'}, "load_model")
+c.equal(len(s.skin_swatches), 10, "swatches")
+sw_rna = s.skin_swatches[0].bl_rna.properties["color"]
+c.check(sw_rna.is_readonly, "the skin-tone swatch is an editable colour picker")
+c.check(sw_rna.name != "Colour" and "click" in sw_rna.description.lower(),
+        f"swatch tooltip {sw_rna.name!r}: {sw_rna.description!r}")
+before = tuple(s.skin_swatches[3].color)
+try:
+    s.skin_swatches[3].color = (1.0, 0.0, 0.0)
+except (AttributeError, TypeError):
+    pass
+c.equal(tuple(s.skin_swatches[3].color), before, "a swatch was edited")
+c.equal(op.set_skin_tone(index=3), {'FINISHED'}, "set_skin_tone")
+c.equal(s.skin_tone, 3, "skin tone selected by the swatch")
+
+# 10 + 2: reconstruct, skin material, overlay
+c.equal(op.load_landmarks(filepath=str(EXAMPLE / "sketch_landmarks.json")), {'FINISHED'}, "load")
+c.equal(op.reconstruct(), {'FINISHED'}, "reconstruct")
+face = bpy.data.objects["FaceSketch Face"]
+nt = ops_mod.node_tree(face.data.materials[0])
+bsdf = next(n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED')
+
+
+def val(name):
+    return ops_mod.bsdf_input(bsdf, name).default_value
+
+
+c.check(val("Subsurface") >= 0.05, f"no subsurface scattering ({val('Subsurface')})")
+c.check(0.4 <= val("Roughness") <= 0.8, f"roughness {val('Roughness')}")
+c.check(val("Specular") <= 0.35, f"specular spike ({val('Specular')})")
+c.check(val("Metallic") == 0.0 and val("Coat") == 0.0, "metallic or coat on skin")
+radius = tuple(bsdf.inputs["Subsurface Radius"].default_value)
+c.check(radius[0] > radius[1] > 0 and radius[0] > radius[2] > 0,
+        f"subsurface radius should scatter red furthest: {radius}")
+
+sketch = s.sketch_object
+s.face_display = 'WIRE'
+c.equal(face.display_type, 'WIRE', "face as wire")
+s.face_display = 'SOLID'
+c.equal(face.display_type, 'TEXTURED', "face back to solid")
+s.sketch_in_front = True
+c.check(sketch.show_in_front, "sketch in front")
+s.sketch_opacity = 0.4
+c.check(abs(sketch.color[3] - 0.4) < 1e-6 and sketch.use_empty_image_alpha, "sketch opacity")
+s.face_display = 'XRAY'  # no 3D view in background mode: must not fail
+c.finish()
