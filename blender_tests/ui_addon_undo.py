@@ -39,19 +39,26 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from fs_addon_util import EXAMPLE, REPO  # noqa: E402
 
-WATCHDOG_S = 150.0
+WATCHDOG_S = 300.0
 TICK_S = 0.1
 T0 = time.perf_counter()
 FAILS = []
 
-WORKFLOW = [
-    ("import_sketch", {"filepath": str(EXAMPLE / "sketch.png")}),
-    ("place_landmarks", {}),
-    ("load_landmarks", {"filepath": str(EXAMPLE / "sketch_landmarks.json")}),
-    ("reconstruct", {}),
-    ("import_cs_face", {"filepath": str(REPO / "data" / "cartoon" / "toon" / "face.obj")}),
-    ("make_cartoon", {}),
-    ("new_cs_face", {}),
+WORKFLOW = [  # (operator, keyword arguments, whether it changes the scene)
+    ("import_sketch", {"filepath": str(EXAMPLE / "sketch.png")}, True),
+    ("place_landmarks", {}, True),
+    ("load_model", {}, True),  # the first load fills the skin-tone swatches
+    ("detect_landmarks", {}, True),
+    ("load_landmarks", {"filepath": str(EXAMPLE / "sketch_landmarks.json")}, True),
+    ("mirror_landmarks", {}, True),
+    ("set_skin_tone", {"index": 4}, True),
+    ("save_landmarks", {"filepath": str(Path(os.environ.get("FACESKETCH_TEST_TMP", "/tmp"))
+                                        / "undo_saved.json")}, False),
+    ("reconstruct", {}, True),
+    ("import_cs_face", {"filepath": str(REPO / "data" / "cartoon" / "toon" / "face.obj")}, True),
+    ("make_cartoon", {}, True),
+    ("import_bundled_cs_face", {}, True),
+    ("new_cs_face", {}, True),
 ]
 
 
@@ -142,6 +149,8 @@ def snapshot():
         "cartoon_object": s.cartoon_object.name if s.cartoon_object else None,
         "camera_json": s.camera_json,
         "landmark_source": s.landmark_source,
+        "skin_tone": s.skin_tone,
+        "swatches": len(s.skin_swatches),
     }
     return {"objects": objects, "collections": collections, "images": images,
             "image count": len(bpy.data.images), "meshes": meshes,
@@ -194,8 +203,8 @@ def install():
 
 def make_steps():
     steps = [install]
-    for op, kw in WORKFLOW:
-        st = {}
+    for op, kw, changes in WORKFLOW:
+        st = {"changes": changes}
 
         def run(op=op, kw=kw, st=st):
             st["before"] = snapshot()
@@ -209,6 +218,14 @@ def make_steps():
 
         def undo(op=op, st=st):
             st["after"] = snapshot()
+            if not st["changes"]:  # e.g. save_landmarks: the scene must stay as it was
+                d = diff(st["before"], st["after"])
+                if d:
+                    fail(f"{op} changed the scene: {d}")
+                else:
+                    print(f"ok: {op} leaves the scene unchanged", flush=True)
+                st["skip"] = True
+                return
             if st["after"] == st["before"]:
                 fail(f"{op} did not change the snapshot: the undo check would be void")
             log(f"{op}: before {summary(st['before'])}; after {summary(st['after'])}")
@@ -226,6 +243,8 @@ def make_steps():
                 fail(f"undo {op}: right after ed.undo() the scene differs from before {op}: {d}")
 
         def check_undo(op=op, st=st):
+            if st.get("skip"):
+                return
             d = diff(st["before"], snapshot())
             if d:
                 fail(f"undo {op}: one tick after ed.undo() the scene differs from before {op}: {d}")
@@ -244,6 +263,8 @@ def make_steps():
                 fail(f"redo {op}: right after ed.redo() the scene differs from after {op}: {d}")
 
         def check_redo(op=op, st=st):
+            if st.get("skip"):
+                return
             d = diff(st["after"], snapshot())
             if d:
                 fail(f"redo {op}: one tick after ed.redo() the scene differs from after {op}: {d}")

@@ -335,14 +335,52 @@ def parse_archive(data: bytes):
     return version, kind, entries
 
 
+def _entry_pieces(e):
+    name, t, r, c, payload = e
+    nb = name.encode()
+    return [struct.pack("<I", len(nb)), nb, bytes([t]), struct.pack("<Q", r), struct.pack("<Q", c),
+            payload]
+
+
+def _header_pieces(version, kind, n):
+    return [b"FACESKCH", struct.pack("<I", version), struct.pack("<I", len(kind)), kind,
+            struct.pack("<Q", n)]
+
+
+class Archive:
+    """A parsed model file with the hash state before each entry, so a crafted copy rehashes
+    only from the first changed entry on (the checksum is sequential FNV over the pieces)."""
+
+    def __init__(self, data: bytes):
+        self.version, self.kind, self.entries = parse_archive(data)
+        h = 1469598103934665603
+        for piece in _header_pieces(self.version, self.kind, len(self.entries)):
+            h = _fnv(h, piece)
+        self.prefix = []
+        for e in self.entries:
+            self.prefix.append(h)
+            for piece in _entry_pieces(e):
+                h = _fnv(h, piece)
+
+    def crafted(self, entries, first_changed: int) -> bytes:
+        """The file of ``entries`` (same count as the original when first_changed > 0)."""
+        if first_changed <= 0 or len(entries) != len(self.entries):
+            h = 1469598103934665603
+            for piece in _header_pieces(self.version, self.kind, len(entries)):
+                h = _fnv(h, piece)
+            first_changed = 0
+        else:
+            h = self.prefix[first_changed]
+        body = [p for e in entries for p in _entry_pieces(e)]
+        for e in entries[first_changed:]:
+            for piece in _entry_pieces(e):
+                h = _fnv(h, piece)
+        return b"".join(_header_pieces(self.version, self.kind, len(entries)) + body) + struct.pack("<Q", h)
+
+
 def write_archive(version, kind, entries) -> bytes:
-    pieces = [b"FACESKCH", struct.pack("<I", version), struct.pack("<I", len(kind)), kind,
-              struct.pack("<Q", len(entries))]
-    for name, t, r, c, payload in entries:
-        nb = name.encode()
-        pieces += [struct.pack("<I", len(nb)), nb, bytes([t]), struct.pack("<Q", r),
-                   struct.pack("<Q", c), payload]
     h = 1469598103934665603
+    pieces = _header_pieces(version, kind, len(entries)) + [p for e in entries for p in _entry_pieces(e)]
     for piece in pieces:
         h = _fnv(h, piece)
     return b"".join(pieces) + struct.pack("<Q", h)
@@ -352,8 +390,14 @@ def model_cases(tmp: Path, model_dir: Path, quick: bool):
     """(model folder, description) pairs: bundle copies with a crafted model.fsm or manifest."""
     src = model_dir / "bundle"
     good = (src / "model.fsm").read_bytes()
-    version, kind, entries = parse_archive(good)
+    arch = Archive(good)
+    version, kind, entries = arch.version, arch.kind, arch.entries
     names = [e[0] for e in entries]
+    # Crafting an entry rehashes everything after it: the large, early deformation groups are
+    # crafted in the last group only (the same code reads every group).
+    last_group = max(int(n.split(".")[1]) for n in names if n.startswith("deformation.") and n.split(".")[1].isdigit())
+    craftable = [n for n in names if not n.startswith("deformation.")
+                 or n.startswith(f"deformation.{last_group}.") or n == "deformation.groups"]
     out = []
 
     def bundle_with(name, fsm: bytes | None = None, manifest=None):
@@ -377,7 +421,8 @@ def model_cases(tmp: Path, model_dir: Path, quick: bool):
     def crafted(label, fn):
         es = [list(e) for e in entries]
         fn(es)
-        bundle_with(label, write_archive(version, kind, es))
+        first = next((i for i, (a_, b_) in enumerate(zip(es, entries)) if list(b_) != a_), len(es) - 1)
+        bundle_with(label, arch.crafted(es, first if len(es) == len(entries) else 0))
 
     def find(es, n):
         return next(e for e in es if e[0] == n)
@@ -395,7 +440,7 @@ def model_cases(tmp: Path, model_dir: Path, quick: bool):
                 + struct.pack("<Q", 1) + struct.pack("<I", 1) + b"x" + bytes([3])
                 + struct.pack("<QQ", 2 ** 40, 0))
     # Crafted with a valid checksum: shapes, counts, indices, finiteness.
-    for n in names if not quick else names[::6]:
+    for n in craftable if not quick else craftable[::6]:
         t = find(entries, n)[1]
         crafted(f"zero_{n}", lambda es, n=n: find(es, n).__setitem__(slice(2, 5), [0, 0, b""]))
         if t in (1, 2):
@@ -413,7 +458,7 @@ def model_cases(tmp: Path, model_dir: Path, quick: bool):
         e = find(es, n)
         if e[1] == 2 and e[2] * e[3]:
             e[4] = struct.pack("<i", -7) + e[4][4:]
-    for n in [x for x in names if find(entries, x)[1] == 2]:
+    for n in [x for x in craftable if find(entries, x)[1] == 2]:
         crafted(f"negative_{n}", lambda es, n=n: neg_index(es, n))
     crafted("rows_cols_swapped", lambda es: [e.__setitem__(slice(2, 4), [e[3], e[2]]) for e in es if e[0] == "template.uv"])
     crafted("duplicate_entry", lambda es: es.append(list(es[0])))

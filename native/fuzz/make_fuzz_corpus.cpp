@@ -176,6 +176,16 @@ void image_corpus(const fs::path& dir) {
     init.pixels[2 * i + 1] = static_cast<float>(0.5 + 0.36 * std::sin(a));
   }
   write(dir / "initial_points_70", fuzz::encode_image(init, fuzz::kInitialPoints, ~0ULL));
+  // regressions (test_fuzz_regressions.cpp): initial points 1e30 image widths away (the frame's
+  // footprint overflowed an int in canonical_pyramid), and initial points all at one place
+  Image far = drawing(70, 70, 1), same = drawing(70, 70, 1);
+  for (int i = 0; i < 48; ++i) {
+    far.pixels[i] = i % 2 ? 0.5f : 1e30f;
+    same.pixels[i] = 0.5f;
+  }
+  write(dir / "regression_far_initial_points", fuzz::encode_image(far, fuzz::kInitialPoints, ~0ULL));
+  write(dir / "regression_same_initial_points",
+        fuzz::encode_image(same, fuzz::kInitialPoints, ~0ULL));
   write(dir / "blank_100", fuzz::encode_image(Image(100, 100, 1, 1.0f), 0, 0));
   Image nan(64, 64, 3, std::nanf(""));
   write(dir / "nan_64", fuzz::encode_image(nan, 0, 0));

@@ -145,6 +145,8 @@ std::vector<Corruption> corruptions() {
       {"uv rows",
        [](A& a) { a.put("template.uv", MatrixXdR(doubles(a, "template.uv").topRows(48))); },
        "template", "uv is 48x2 (expected 49x2"},
+      {"uv far outside the texture", set_d("template.uv", 7, 0, 1e300), "template",
+       "uv of vertex 7 is"},
       {"vertices 2 columns",
        [](A& a) {
          a.put("template.mean_vertices",

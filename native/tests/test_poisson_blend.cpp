@@ -10,6 +10,10 @@
 #include <stdexcept>
 #include <vector>
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <cstring>
+
 #include "facesketch/error.h"
 #include "facesketch/texture/poisson_blend.h"
 
@@ -70,7 +74,190 @@ double max_abs_diff(const Image& a, const Image& b) {
   return m;
 }
 
+bool same_bits(const Image& a, const Image& b) {
+  return a.width == b.width && a.height == b.height && a.channels == b.channels &&
+         std::memcmp(a.pixels.data(), b.pixels.data(), a.pixels.size() * sizeof(float)) == 0;
+}
+
+// The implementation before the binding stopped copying and the system stopped going through
+// triplets and SimplicialLDLT's own ordering copies: the reference the new path must reproduce
+// bit for bit.
+Image reference_poisson_blend(const Image& base, const Image& guidance, const Bytes& mask,
+                              const Bytes& valid) {
+  const int w = base.width, h = base.height, nc = base.channels;
+  const auto is_valid = [&](int x, int y) {
+    return x >= 0 && y >= 0 && x < w && y < h &&
+           (valid.empty() || valid[static_cast<size_t>(y) * w + x] != 0);
+  };
+  const auto in_omega = [&](int x, int y) {
+    return is_valid(x, y) && mask[static_cast<size_t>(y) * w + x] != 0;
+  };
+  int x0 = w, y0 = h, x1 = -1, y1 = -1;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (in_omega(x, y)) {
+        x0 = std::min(x0, x), x1 = std::max(x1, x);
+        y0 = std::min(y0, y), y1 = std::max(y1, y);
+      }
+  if (x1 < 0) return base;
+  const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
+  std::vector<int> index(static_cast<size_t>(bw) * bh, -1);
+  std::vector<int> px, py;
+  for (int y = y0; y <= y1; ++y)
+    for (int x = x0; x <= x1; ++x)
+      if (in_omega(x, y)) {
+        index[static_cast<size_t>(y - y0) * bw + (x - x0)] = static_cast<int>(px.size());
+        px.push_back(x);
+        py.push_back(y);
+      }
+  const int n = static_cast<int>(px.size());
+  const auto unknown = [&](int x, int y) {
+    if (x < x0 || x > x1 || y < y0 || y > y1) return -1;
+    return index[static_cast<size_t>(y - y0) * bw + (x - x0)];
+  };
+  std::vector<int> component(n, -1);
+  std::vector<char> has_dirichlet;
+  std::vector<int> stack;
+  for (int s = 0; s < n; ++s) {
+    if (component[s] >= 0) continue;
+    const int c = static_cast<int>(has_dirichlet.size());
+    has_dirichlet.push_back(0);
+    component[s] = c;
+    stack.assign(1, s);
+    while (!stack.empty()) {
+      const int p = stack.back();
+      stack.pop_back();
+      for (int k = 0; k < 4; ++k) {
+        const int qx = px[p] + kDx[k], qy = py[p] + kDy[k];
+        if (!is_valid(qx, qy)) continue;
+        const int q = unknown(qx, qy);
+        if (q < 0) {
+          has_dirichlet[c] = 1;
+        } else if (component[q] < 0) {
+          component[q] = c;
+          stack.push_back(q);
+        }
+      }
+    }
+  }
+  std::vector<Eigen::Triplet<double>> entries;
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, nc);
+  for (int p = 0; p < n; ++p) {
+    const int x = px[p], y = py[p];
+    const bool isolated = !has_dirichlet[component[p]];
+    double diagonal = isolated ? 1e-8 : 0.0;
+    for (int c = 0; c < nc; ++c)
+      if (isolated) rhs(p, c) += 1e-8 * guidance.at(x, y, c);
+    for (int k = 0; k < 4; ++k) {
+      const int qx = x + kDx[k], qy = y + kDy[k];
+      if (!is_valid(qx, qy)) continue;
+      diagonal += 1.0;
+      const int q = unknown(qx, qy);
+      if (q > p) entries.emplace_back(q, p, -1.0);
+      for (int c = 0; c < nc; ++c) {
+        double b = static_cast<double>(guidance.at(x, y, c)) - guidance.at(qx, qy, c);
+        if (q < 0) b += base.at(qx, qy, c);
+        rhs(p, c) += b;
+      }
+    }
+    entries.emplace_back(p, p, diagonal);
+  }
+  Eigen::SparseMatrix<double> system(n, n);
+  system.setFromTriplets(entries.begin(), entries.end());
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
+  ldlt.compute(system);
+  const Eigen::MatrixXd solution = ldlt.solve(rhs);
+  Image out = base;
+  for (int p = 0; p < n; ++p)
+    for (int c = 0; c < nc; ++c) out.at(px[p], py[p], c) = static_cast<float>(solution(p, c));
+  return out;
+}
+
+// A random blob mask: a union of discs, some of them cut by invalid texels.
+Bytes blobs(int w, int h, unsigned seed, int count) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Bytes m(static_cast<size_t>(w) * h, 0);
+  for (int k = 0; k < count; ++k) {
+    const Bytes d = disc(w, h, u(rng) * w, u(rng) * h, 3 + u(rng) * 0.3 * std::min(w, h));
+    for (size_t i = 0; i < m.size(); ++i) m[i] |= d[i];
+  }
+  return m;
+}
+
 }  // namespace
+
+TEST(PoissonBlend, MatchesTheReferenceSolverBitForBit) {
+  // Several systems in a row, growing and shrinking (the per-thread workspace is reused), with
+  // and without invalid texels (holes, an island without Dirichlet neighbours, the border), for
+  // one to four channels.
+  int solved = 0;
+  for (unsigned seed = 1; seed <= 8; ++seed) {
+    const int w = 40 + 23 * (seed % 4), h = 36 + 17 * (seed % 3), nc = 1 + seed % 4;
+    const Image base = smooth_image(w, h, nc, 0.3 * seed), g = noise_image(w, h, nc, seed);
+    const Bytes mask = blobs(w, h, seed, 1 + seed % 3);
+    Bytes valid = blobs(w, h, 100 + seed, 6);
+    for (size_t i = 0; i < valid.size(); ++i) valid[i] = !valid[i] || (i % 7 == 0);
+    for (const Bytes& v : {Bytes{}, valid}) {
+      const Image f = poisson_blend(base, g, mask, v);
+      EXPECT_TRUE(same_bits(f, reference_poisson_blend(base, g, mask, v)))
+          << "seed " << seed << (v.empty() ? "" : ", with invalid texels");
+      Image in_place = base;
+      poisson_blend_into(in_place.pixels.data(), g.pixels.data(), w, h, nc, mask.data(),
+                         v.empty() ? nullptr : v.data(), in_place.pixels.data());
+      EXPECT_TRUE(same_bits(in_place, f)) << "seed " << seed;
+      solved += f.pixels != base.pixels;
+    }
+  }
+  EXPECT_GT(solved, 12);
+  // The large system of the timing test below, once.
+  const Image base = smooth_image(300, 280, 3, 0.0), g = smooth_image(300, 280, 3, 1.0);
+  const Bytes mask = disc(300, 280, 150, 140, 100);
+  EXPECT_TRUE(same_bits(poisson_blend(base, g, mask), reference_poisson_blend(base, g, mask, {})));
+}
+
+TEST(PoissonBlend, GuidanceEqualToTheBaseOnTheBoundaryIsTheSolutionItself) {
+  // Where the base equals the guidance on every Dirichlet neighbour, f = g solves the system
+  // exactly: it is returned without a solve (the reference solve agrees to rounding).
+  const int w = 70, h = 60;
+  const Image g = noise_image(w, h, 3, 4);
+  const Bytes mask = blobs(w, h, 3, 3);
+  Image base = smooth_image(w, h, 3, 0.5);
+  for (size_t i = 0; i < mask.size(); ++i)
+    if (!mask[i])
+      for (int c = 0; c < 3; ++c) base.pixels[3 * i + c] = g.pixels[3 * i + c];
+  Bytes valid(static_cast<size_t>(w) * h, 1);
+  for (int y = 0; y < h; ++y) valid[static_cast<size_t>(y) * w + 30] = 0;  // a chart border
+  for (const Bytes& v : {Bytes{}, valid}) {
+    const Image f = poisson_blend(base, g, mask, v);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        for (int c = 0; c < 3; ++c) {
+          const bool omega = at(mask, w, h, x, y) && (v.empty() || at(v, w, h, x, y));
+          ASSERT_EQ(f.at(x, y, c), omega ? g.at(x, y, c) : base.at(x, y, c)) << x << "," << y;
+        }
+    EXPECT_LT(max_abs_diff(f, reference_poisson_blend(base, g, mask, v)), 1e-6);
+  }
+  // One differing boundary texel is enough to need the solve.
+  Image changed = base;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x + 1 < w; ++x)
+      if (!at(mask, w, h, x, y) && at(mask, w, h, x + 1, y)) {
+        changed.at(x, y, 1) += 0.25f;
+        y = h;
+        break;
+      }
+  EXPECT_TRUE(same_bits(poisson_blend(changed, g, mask),
+                        reference_poisson_blend(changed, g, mask, {})));
+  // The inputs are checked as before: a non-finite guidance texel in Ω throws.
+  Image nan = g;
+  for (size_t i = 0; i < mask.size(); ++i)
+    if (mask[i]) {
+      nan.pixels[3 * i] = std::numeric_limits<float>::quiet_NaN();
+      break;
+    }
+  EXPECT_THROW(poisson_blend(base, nan, mask), std::invalid_argument);
+}
 
 TEST(PoissonBlend, GuidanceWithTheBasesGradientsReproducesTheBase) {
   const int w = 64, h = 48;

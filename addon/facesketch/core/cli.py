@@ -255,10 +255,12 @@ def _load(args, settings):
     from . import cartoon, reconstruct
 
     try:
-        # A one-shot run decodes only what this request uses (the group's deformation PCA; the
-        # linear baseline's PCA for --method linear; no detector).
+        # A one-shot run decodes only the large parts this request uses (the group's deformation
+        # PCA; the linear baseline's PCA for --method linear); the others are read through and
+        # checked (shapes, finite values) without being kept. The small detector is decoded and
+        # validated too, so a crafted model is refused by every command.
         rec = reconstruct.Reconstructor(args.model, groups=[settings.group],
-                                        vertex_pca=args.method == "linear", detector=False)
+                                        vertex_pca=args.method == "linear", detector=True)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
     cs = cartoon.load_cs_face(args.cartoon, rec.triangles, rec.fs) if args.cartoon else None

@@ -2,6 +2,7 @@
 #include "facesketch/io/array_archive.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #ifdef __linux__
@@ -98,15 +99,28 @@ class StreamReader {
   }
   /// Read and hash n bytes without keeping them (in word-aligned chunks, so the hash equals
   /// that of one copy() of the n bytes).
-  void skip(std::uint64_t n) {
+  /// With `doubles`, returns false if any of the float64 values read is not finite (a skipped
+  /// entry is validated as far as that is possible without keeping it).
+  bool skip(std::uint64_t n, bool doubles = false) {
     if (n > remaining()) copy(nullptr, n);  // throws "truncated"
-    constexpr std::uint64_t kChunk = 1u << 20;
+    constexpr std::uint64_t kChunk = 1u << 20;  // a multiple of 8: doubles never straddle
     std::vector<char> buf(static_cast<size_t>(std::min(n, kChunk)));
+    bool finite = true;
     while (n > 0) {
       const std::uint64_t k = std::min(n, kChunk);
       copy(buf.data(), k);
+      if (doubles && finite)
+        for (std::uint64_t i = 0; i + 8 <= k; i += 8) {
+          double v;
+          std::memcpy(&v, buf.data() + i, 8);
+          if (!std::isfinite(v)) {
+            finite = false;
+            break;
+          }
+        }
       n -= k;
     }
+    return finite;
   }
   /// Move n bytes on without reading or hashing them (header scans only).
   void seek_over(std::uint64_t n) {
@@ -176,6 +190,14 @@ void ArrayArchive::put(const std::string& name, const MatrixXdR& value) { double
 void ArrayArchive::put(const std::string& name, const MatrixXiR& value) { ints_[name] = value; }
 void ArrayArchive::put_string(const std::string& name, const std::string& value) {
   strings_[name] = value;
+}
+
+bool ArrayArchive::skipped(const std::string& name, Eigen::Index* rows, Eigen::Index* cols) const {
+  auto it = skipped_.find(name);
+  if (it == skipped_.end()) return false;
+  if (rows) *rows = it->second.first;
+  if (cols) *cols = it->second.second;
+  return true;
 }
 
 bool ArrayArchive::has(const std::string& name) const {
@@ -326,7 +348,9 @@ ArrayArchive ArrayArchive::load(const std::string& path, const std::string& kind
     const std::uint64_t elem = type == 1 ? sizeof(double) : type == 2 ? sizeof(int) : 1;
     check_entry_header(path, name, type, rows, cols, r.remaining() > 8 ? r.remaining() - 8 : 0);
     if (type >= 1 && type <= 3 && skip && skip(name)) {
-      r.skip(rows * cols * elem);
+      if (!r.skip(rows * cols * elem, type == 1))
+        throw Error(path + ": entry '" + name + "' holds values that are not finite");
+      a.skipped_[name] = {static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols)};
     } else if (type == 1) {
       MatrixXdR m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
       advise_huge_pages(m.data(), sizeof(double) * rows * cols);

@@ -226,7 +226,7 @@ void validate_active_shape_model(const ActiveShapeModel& m, const std::string& s
   validate_pca(m.shape, 2 * l, section + ".shape", m.num_training_images - 1);
   if (m.shape.num_components() < 1) fail("the shape model has no components");
   const double size = m.canonical_image_size(), reach = 1000.0 * size;
-  if (!(m.pose_scale > 0 && m.pose_scale <= reach) || !std::isfinite(m.pose_rotation) ||
+  if (!(m.pose_scale >= size / 1000.0 && m.pose_scale <= reach) || !std::isfinite(m.pose_rotation) ||
       !(std::abs(m.pose_translation.x()) <= reach) || !(std::abs(m.pose_translation.y()) <= reach))
     fail("pose (" + std::to_string(m.pose_scale) + ", " + std::to_string(m.pose_rotation) + ", " +
          std::to_string(m.pose_translation.x()) + ", " + std::to_string(m.pose_translation.y()) +

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace facesketch::detail {
 
@@ -61,23 +62,44 @@ void blur(InkImage& img, double sigma) {
     }
 }
 
+/// The blocks of `factor` pixels, aligned to floor(lo), that cover [lo, hi] cut to the picture
+/// (0..extent plus the bilinear margin of 2·factor): the first block's pixel and the count
+/// (>= 1). Outside the picture everything is paper, so however far a frame reaches, the reduced
+/// image is never larger than the picture (and every int conversion is in range).
+void visible_blocks(double lo, double hi, int extent, int factor, int& first, int& count) {
+  const double margin = 2.0 * factor;
+  double start = std::floor(lo);
+  if (!(start >= -margin)) {  // left of the picture: on by whole blocks (or, if that is not
+    const double k = std::floor((-margin - start) / factor);  // exact, to the margin itself)
+    start = std::isfinite(k) ? start + k * factor : -margin;
+    if (!(start >= -margin - factor && start <= -margin)) start = -margin;
+  }
+  start = std::min(start, extent + margin);  // a frame right of the picture sees only paper
+  double end = std::min(hi, extent + margin);
+  if (!(end >= start)) end = start;
+  first = static_cast<int>(start);
+  count = static_cast<int>(std::max(1.0, std::ceil((end - start) / factor)));
+}
+
 }  // namespace
 
 std::vector<InkImage> canonical_pyramid(const Image& picture, const InkLevels& ink_levels,
                                         const CanonicalFrame& f, const ActiveShapeModelOptions& o,
                                         int size) {
+  if (!(f.scale > 0) || !std::isfinite(f.scale) || !std::isfinite(f.half) || !f.centre.allFinite())
+    throw std::invalid_argument("canonical_pyramid: the canonical frame is degenerate");
   std::vector<InkImage> levels;
   levels.reserve(o.levels);
   const double footprint = 1.0 / f.scale;  // input pixels per canonical pixel
-  const int factor = std::clamp(static_cast<int>(std::floor(footprint)), 1, 64);
+  const int factor = static_cast<int>(std::clamp(std::floor(footprint), 1.0, 64.0));
   // the input rectangle the canonical image sees (plus a margin for the bilinear taps)
   const double x_lo = (0 - f.half) / f.scale + f.centre.x() - 2 * factor;
   const double y_lo = (0 - f.half) / f.scale + f.centre.y() - 2 * factor;
   const double x_hi = (size - f.half) / f.scale + f.centre.x() + 2 * factor;
   const double y_hi = (size - f.half) / f.scale + f.centre.y() + 2 * factor;
-  const int x0 = static_cast<int>(std::floor(x_lo)), y0 = static_cast<int>(std::floor(y_lo));
-  const int rw = std::max(1, static_cast<int>(std::ceil((x_hi - x0) / factor)));
-  const int rh = std::max(1, static_cast<int>(std::ceil((y_hi - y0) / factor)));
+  int x0, y0, rw, rh;
+  visible_blocks(x_lo, x_hi, picture.width, factor, x0, rw);
+  visible_blocks(y_lo, y_hi, picture.height, factor, y0, rh);
   InkImage reduced(rw, rh);  // block means; the blocks outside the picture are paper
   const float inv_area = 1.0f / (factor * factor);
   for (int ry = 0; ry < rh; ++ry) {

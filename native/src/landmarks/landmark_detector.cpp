@@ -228,6 +228,14 @@ LandmarkDetection LandmarkDetector::detect(const Image& sketch,
       if (!initial_points.row(i).allFinite())
         throw std::invalid_argument("LandmarkDetector::detect: initial point " + std::to_string(i) +
                                     " is not finite");
+      // within one image size of the picture (farther, the frame would not see the sketch)
+      const double x = initial_points(i, 0), y = initial_points(i, 1);
+      if (!(x >= -sketch.width && x <= 2.0 * sketch.width && y >= -sketch.height &&
+            y <= 2.0 * sketch.height))
+        throw std::invalid_argument("LandmarkDetector::detect: initial point " + std::to_string(i) +
+                                    " (" + std::to_string(x) + ", " + std::to_string(y) +
+                                    ") is far outside the " + std::to_string(sketch.width) + "x" +
+                                    std::to_string(sketch.height) + " image");
       ++count;
     }
   if (count < 3)
@@ -290,6 +298,8 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
     frame.scale = m.pose_scale / s.scale();
     frame.half = 0.5 * size;
     frame.centre = s.t - (m.pose_translation.array() - frame.half).matrix() / frame.scale;
+    if (!(frame.scale > 0) || !std::isfinite(frame.scale) || !frame.centre.allFinite())
+      throw std::invalid_argument("LandmarkDetector::detect: the observed initial points coincide");
     MatrixXdR init = frame.to_canonical(*initial);
     for (int i = 0; i < l; ++i)
       if (!(*observed)[i]) init.row(i).setZero();

@@ -170,6 +170,10 @@ void validate_template(const StatisticalModel& m) {
                    "triangle " + std::to_string(t) + " vertex " + std::to_string(c));
   expect_shape(m.uv, nv, 2, s, "uv", "#V by 2");
   expect_finite(m.uv, s, "uv");
+  for (Eigen::Index v = 0; v < nv; ++v)
+    if (!((m.uv.row(v).array() >= -1.0).all() && (m.uv.row(v).array() <= 2.0).all()))
+      fail(s, "uv of vertex " + std::to_string(v) + " is (" + std::to_string(m.uv(v, 0)) + ", " +
+                  std::to_string(m.uv(v, 1)) + ") (expected texture coordinates in -1..2)");
 }
 
 void validate_landmarks(const StatisticalModel& m) {

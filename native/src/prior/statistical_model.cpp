@@ -154,6 +154,13 @@ Pca get_pca_without_components(ArrayArchive& a, const std::string& p) {
   pca.mean = vec(a.matrix(p + ".mean"));
   pca.variances = vec(a.matrix(p + ".variances"));
   pca.total_variance = a.matrix(p + ".total_variance")(0, 0);
+  Eigen::Index rows = 0, cols = 0;
+  if (!a.skipped(p + ".components", &rows, &cols))
+    throw Error("model file: section " + p + ": no components");
+  if (rows != pca.variances.size() || cols != pca.mean.size())
+    throw Error("model file: section " + p + ": components are " + std::to_string(rows) + "x" +
+                std::to_string(cols) + " (expected " + std::to_string(pca.variances.size()) + "x" +
+                std::to_string(pca.mean.size()) + ")");
   pca.components.resize(0, pca.mean.size());
   return pca;
 }

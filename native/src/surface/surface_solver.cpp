@@ -27,6 +27,46 @@ Eigen::Matrix3d left_jacobian(const Eigen::Vector3d& w) {
          (t - std::sin(t)) / (t * t * t) * k * k;
 }
 
+// left_jacobian(w) for t = ‖w‖ with sin t and cos t already known (the values rotation_exp
+// computed for the same w): the same operations, without a second norm and sin/cos.
+Eigen::Matrix3d left_jacobian(const Eigen::Vector3d& w, double t, double sin_t, double cos_t) {
+  const Eigen::Matrix3d k = skew(w);
+  if (t < 1e-6) return Eigen::Matrix3d::Identity() + 0.5 * k + k * k / 6.0;
+  return Eigen::Matrix3d::Identity() + (1.0 - cos_t) / (t * t) * k +
+         (t - sin_t) / (t * t * t) * k * k;
+}
+
+// rotation_exp(omega) (prior/polar_decomposition.cpp: Eigen::AngleAxisd(θ, ω/θ).toRotationMatrix()
+// for θ = ‖ω‖ ≥ 1e-12, else I + [ω]×), spelled out so that θ, sin θ and cos θ are kept for the
+// left Jacobian. Element-wise arithmetic only, in Eigen's order: the same bits.
+void rotation_exp_kept(const Eigen::Vector3d& omega, Eigen::Matrix3d& r, double& theta,
+                       double& sin_t, double& cos_t) {
+  theta = omega.norm();
+  if (theta < 1e-12) {
+    Eigen::Matrix3d k;
+    k << 0, -omega(2), omega(1), omega(2), 0, -omega(0), -omega(1), omega(0), 0;
+    r = Eigen::Matrix3d::Identity() + k;
+    sin_t = cos_t = 0.0;  // not used: left_jacobian takes its series below 1e-6
+    return;
+  }
+  const Eigen::Vector3d axis = omega / theta;
+  sin_t = std::sin(theta);
+  cos_t = std::cos(theta);
+  const Eigen::Vector3d sin_axis = sin_t * axis;
+  const double c = cos_t;
+  const Eigen::Vector3d cos1_axis = (1.0 - c) * axis;
+  double tmp = cos1_axis.x() * axis.y();
+  r(0, 1) = tmp - sin_axis.z();
+  r(1, 0) = tmp + sin_axis.z();
+  tmp = cos1_axis.x() * axis.z();
+  r(0, 2) = tmp + sin_axis.y();
+  r(2, 0) = tmp - sin_axis.y();
+  tmp = cos1_axis.y() * axis.z();
+  r(1, 2) = tmp - sin_axis.x();
+  r(2, 1) = tmp + sin_axis.x();
+  r.diagonal() = (cos1_axis.cwiseProduct(axis)).array() + c;
+}
+
 using Row9 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 }  // namespace
@@ -53,6 +93,29 @@ SurfaceSolver::SurfaceSolver(const Eigen::Ref<const MatrixXdR>& rest,
 MatrixXdR SurfaceSolver::solve_gradients(const Eigen::Ref<const MatrixXdR>& gradients,
                                          const Eigen::Ref<const MatrixXdR>& targets) const {
   return solver_.solve(gradients, targets);
+}
+
+void SurfaceSolver::solve_gradients(const Eigen::Ref<const MatrixXdR>& gradients,
+                                    const Eigen::Ref<const MatrixXdR>& targets,
+                                    MatrixXdR& vertices) const {
+  solver_.solve(gradients, targets, vertices);
+}
+
+void SurfaceSolver::Workspace::reserve(int nf, int nv, int k) {
+  triangle.resize(static_cast<size_t>(nf));
+  a.resize(nf, 9);
+  e.resize(nf, 9);
+  x.resize(nv, 3);
+  xn.resize(nv, 3);
+  f3.resize(3 * nf);
+  f6.resize(6 * nf);
+  c.resize(k);
+  cn.resize(k);
+  step.resize(k);
+  g.resize(k);
+  g2.resize(k);
+  h.resize(k, k);
+  hd.resize(k, k);
 }
 
 MeshIkExamples SurfaceSolver::prepare(const EigenSurfaces& ex) const {
@@ -114,17 +177,24 @@ MeshIkExamples SurfaceSolver::prepare(const EigenSurfaces& ex) const {
 
 SurfaceResult SurfaceSolver::solve(const EigenSurfaces& examples,
                                    const Eigen::Ref<const MatrixXdR>& targets) const {
-  return run(prepare(examples), nullptr, 0.0, targets);
+  const MeshIkExamples prepared = prepare(examples);
+  return solve(prepared, targets);
 }
 
 SurfaceResult SurfaceSolver::solve(const MeshIkExamples& examples,
                                    const Eigen::Ref<const MatrixXdR>& targets) const {
-  return run(examples, nullptr, 0.0, targets);
+  SurfaceResult res;
+  workspace_.use([&](Workspace& ws) { run(examples, nullptr, 0.0, targets, ws, res); });
+  return res;
 }
 
-SurfaceResult SurfaceSolver::solve_blend(const MeshIkExamples& examples,
-                                         const Eigen::Ref<const MatrixXdR>& cartoon, double beta,
-                                         const Eigen::Ref<const MatrixXdR>& targets) const {
+void SurfaceSolver::solve(const MeshIkExamples& examples,
+                          const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws,
+                          SurfaceResult& result) const {
+  run(examples, nullptr, 0.0, targets, ws, result);
+}
+
+void SurfaceSolver::check_blend(const Eigen::Ref<const MatrixXdR>& cartoon, double beta) const {
   if (!(beta >= 0.0 && beta <= 1.0))
     throw std::invalid_argument("SurfaceSolver: blend weight must be in [0, 1], got " +
                                 std::to_string(beta));
@@ -132,12 +202,28 @@ SurfaceResult SurfaceSolver::solve_blend(const MeshIkExamples& examples,
     throw std::invalid_argument("SurfaceSolver: cartoon gradients must be #F by 9");
   if (!cartoon.allFinite())
     throw std::invalid_argument("SurfaceSolver: cartoon gradients not finite");
-  const MatrixXdR c = cartoon;
-  return run(examples, &c, beta, targets);
 }
 
-SurfaceResult SurfaceSolver::run(const MeshIkExamples& ex, const MatrixXdR* cartoon, double beta,
-                                 const Eigen::Ref<const MatrixXdR>& targets) const {
+SurfaceResult SurfaceSolver::solve_blend(const MeshIkExamples& examples,
+                                         const Eigen::Ref<const MatrixXdR>& cartoon, double beta,
+                                         const Eigen::Ref<const MatrixXdR>& targets) const {
+  check_blend(cartoon, beta);
+  SurfaceResult res;
+  workspace_.use([&](Workspace& ws) { run(examples, &cartoon, beta, targets, ws, res); });
+  return res;
+}
+
+void SurfaceSolver::solve_blend(const MeshIkExamples& examples,
+                                const Eigen::Ref<const MatrixXdR>& cartoon, double beta,
+                                const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws,
+                                SurfaceResult& result) const {
+  check_blend(cartoon, beta);
+  run(examples, &cartoon, beta, targets, ws, result);
+}
+
+void SurfaceSolver::run(const MeshIkExamples& ex, const Eigen::Ref<const MatrixXdR>* cartoon,
+                        double beta, const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws,
+                        SurfaceResult& res) const {
   const int nf = solver_.num_triangles();
   const int k = ex.count();
   if (ex.log_rotation0.size() != 3 * nf || ex.stretch0.size() != 6 * nf ||
@@ -154,86 +240,102 @@ SurfaceResult SurfaceSolver::run(const MeshIkExamples& ex, const MatrixXdR* cart
   if (!targets.allFinite())
     throw std::invalid_argument("SurfaceSolver: landmark targets are not finite");
 
+  ws.reserve(nf, solver_.num_vertices(), k);
   const double human = 1.0 - beta;
   const double mu = options_.prior_weight * total_area_;
   const Eigen::VectorXd& area = solver_.areas();
+  const std::vector<int>& constrained = solver_.constrained();
 
-  // Per-triangle targets A(c) (#F by 9) with the rotation and R·S kept for the adjoint.
-  std::vector<Eigen::Matrix3d> rot(nf), rs(nf);
-  std::vector<Eigen::Vector3d> omega(nf);
-  auto evaluate = [&](const Eigen::VectorXd& c, MatrixXdR& a) {
-    const Eigen::VectorXd lr =
-        k ? Eigen::VectorXd(ex.log_rotation0 + ex.d_log_rotation * c) : ex.log_rotation0;
-    const Eigen::VectorXd st = k ? Eigen::VectorXd(ex.stretch0 + ex.d_stretch * c) : ex.stretch0;
-    a.resize(nf, 9);
+  // Per-triangle targets A(c) into ws.a, with the rotation and R·S kept for the adjoint.
+  auto evaluate = [&](const Eigen::VectorXd& c) {
+    const Eigen::VectorXd* lr = &ex.log_rotation0;
+    const Eigen::VectorXd* st = &ex.stretch0;
+    if (k) {
+      ws.f3 = ex.log_rotation0;
+      ws.f3.noalias() += ex.d_log_rotation * c;
+      ws.f6 = ex.stretch0;
+      ws.f6.noalias() += ex.d_stretch * c;
+      lr = &ws.f3;
+      st = &ws.f6;
+    }
     for (int j = 0; j < nf; ++j) {
-      omega[j] = lr.segment<3>(3 * j);
-      rot[j] = rotation_exp(omega[j]);
-      rs[j] = rot[j] * vector_to_symmetric(st.segment<6>(6 * j));
-      Row9 aj = human * (rs[j] * tangent_[j]);
+      Workspace::Triangle& t = ws.triangle[j];
+      t.omega = lr->segment<3>(3 * j);
+      rotation_exp_kept(t.omega, t.rot, t.theta, t.sin_theta, t.cos_theta);
+      const double* sj = st->data() + 6 * j;
+      Eigen::Matrix3d sym;  // vector_to_symmetric, inline
+      sym << sj[0], sj[1], sj[2], sj[1], sj[3], sj[4], sj[2], sj[4], sj[5];
+      t.rs = t.rot * sym;
+      Row9 aj = human * (t.rs * tangent_[j]);
       if (cartoon) aj += beta * (Eigen::Map<const Row9>(cartoon->row(j).data()) * tangent_[j]);
-      Eigen::Map<Row9>(a.row(j).data()) = aj;
+      Eigen::Map<Row9>(ws.a.row(j).data()) = aj;
     }
   };
-  // E = ‖T x − A‖²_M + w‖C x − S‖² + μ‖c‖² and the residual e = T x − A.
-  auto energy_of = [&](const MatrixXdR& x, const MatrixXdR& a, const Eigen::VectorXd& c,
-                       MatrixXdR& e) {
-    e = solver_.apply_gradient(x) - a;
+  // E = ‖T x − A‖²_M + w‖C x − S‖² + μ‖c‖², with the residual e = T x − A into ws.e.
+  auto energy_of = [&](const MatrixXdR& x, const Eigen::VectorXd& c) {
+    solver_.gradient_residual(x, ws.a, ws.e);
     double grad = 0.0;
-    for (int j = 0; j < nf; ++j) grad += area(j) * e.row(j).squaredNorm();
+    for (int j = 0; j < nf; ++j) grad += area(j) * ws.e.row(j).squaredNorm();
     double lm = 0.0;
-    for (size_t i = 0; i < solver_.constrained().size(); ++i)
-      lm += (x.row(solver_.constrained()[i]) - targets.row(static_cast<Eigen::Index>(i)))
-                .squaredNorm();
+    for (size_t i = 0; i < constrained.size(); ++i)
+      lm += (x.row(constrained[i]) - targets.row(static_cast<Eigen::Index>(i))).squaredNorm();
     return grad + solver_.constraint_weight() * lm + mu * c.squaredNorm();
   };
-  // Descent direction −½∂E/∂c = Σ_j area_j ⟨e_j, ∂A_j/∂c⟩ − μc by the adjoint:
+  // Descent direction −½∂E/∂c = Σ_j area_j ⟨e_j, ∂A_j/∂c⟩ − μc (into ws.g) by the adjoint:
   // ⟨e, skew(J_l δω)·R S T⟩ = ⟨J_lᵀ q, δω⟩ and ⟨e, R S(δs) T⟩ = ⟨p, δs⟩.
-  auto descent = [&](const MatrixXdR& e, const Eigen::VectorXd& c) {
-    Eigen::VectorXd gq(3 * nf), gp(6 * nf);
+  auto descent = [&](const Eigen::VectorXd& c) {
+    Eigen::VectorXd& gq = ws.f3;
+    Eigen::VectorXd& gp = ws.f6;
     for (int j = 0; j < nf; ++j) {
-      const Eigen::Matrix3d ej = Eigen::Map<const Row9>(e.row(j).data());
-      const Eigen::Matrix3d q = rs[j] * tangent_[j] * ej.transpose();
+      const Workspace::Triangle& t = ws.triangle[j];
+      const Eigen::Matrix3d ej = Eigen::Map<const Row9>(ws.e.row(j).data());
+      // R S T: for β = 0 it is A_j, kept by evaluate().
+      const Eigen::Matrix3d q = t.rs * tangent_[j] * ej.transpose();
       const Eigen::Vector3d qv(q(1, 2) - q(2, 1), q(2, 0) - q(0, 2), q(0, 1) - q(1, 0));
-      gq.segment<3>(3 * j) = human * area(j) * (left_jacobian(omega[j]).transpose() * qv);
-      const Eigen::Matrix3d pm = rot[j].transpose() * ej * tangent_[j];
+      gq.segment<3>(3 * j) =
+          human * area(j) *
+          (left_jacobian(t.omega, t.theta, t.sin_theta, t.cos_theta).transpose() * qv);
+      const Eigen::Matrix3d pm = t.rot.transpose() * ej * tangent_[j];
       gp.segment<6>(6 * j) << pm(0, 0), pm(0, 1) + pm(1, 0), pm(0, 2) + pm(2, 0), pm(1, 1),
           pm(1, 2) + pm(2, 1), pm(2, 2);
       gp.segment<6>(6 * j) *= human * area(j);
     }
-    return Eigen::VectorXd(ex.d_log_rotation.transpose() * gq + ex.d_stretch.transpose() * gp -
-                           mu * c);
+    ws.g.noalias() = ex.d_log_rotation.transpose() * gq;
+    ws.g2.noalias() = ex.d_stretch.transpose() * gp;
+    ws.g = ws.g + ws.g2 - mu * c;
   };
 
-  SurfaceResult res;
-  Eigen::VectorXd c = Eigen::VectorXd::Zero(k);
-  MatrixXdR a, e;
-  evaluate(c, a);
-  MatrixXdR x = solver_.solve(a, targets);
-  double energy = energy_of(x, a, c, e);
+  res.energy.clear();
+  res.energy.reserve(static_cast<size_t>(options_.max_iterations) + 1);
+  res.iterations = 0;
+  res.converged = false;
+  ws.c.setZero();
+  evaluate(ws.c);
+  solver_.solve(ws.a, targets, ws.x);
+  double energy = energy_of(ws.x, ws.c);
   res.energy.push_back(energy);
-  Eigen::MatrixXd h = human * human * ex.gauss_newton;
-  h.diagonal().array() += mu;
+  ws.h = human * human * ex.gauss_newton;
+  ws.h.diagonal().array() += mu;
   double damping = 1e-6;
   for (int it = 0; it < options_.max_iterations && k > 0; ++it) {
-    const Eigen::VectorXd g = descent(e, c);
+    // The triangle state and ws.e are those of the current point c: evaluate() and energy_of()
+    // have last run on it (a rejected trial is always followed by another evaluate() or the end).
+    descent(ws.c);
     bool accepted = false;
     for (int attempt = 0; attempt < 10 && !accepted; ++attempt) {
-      Eigen::MatrixXd hd = h;
-      hd.diagonal() += damping * h.diagonal().cwiseAbs().cwiseMax(1e-12);
-      const Eigen::VectorXd step = hd.ldlt().solve(g);
-      if (!step.allFinite()) break;
-      const Eigen::VectorXd cn = c + step;
-      MatrixXdR an, en;
-      evaluate(cn, an);
-      const MatrixXdR xn = solver_.solve(an, targets);
-      const double enew = energy_of(xn, an, cn, en);
+      ws.hd = ws.h;
+      ws.hd.diagonal() += damping * ws.h.diagonal().cwiseAbs().cwiseMax(1e-12);
+      ws.ldlt.compute(ws.hd);
+      ws.step = ws.ldlt.solve(ws.g);
+      if (!ws.step.allFinite()) break;
+      ws.cn = ws.c + ws.step;
+      evaluate(ws.cn);
+      solver_.solve(ws.a, targets, ws.xn);
+      const double enew = energy_of(ws.xn, ws.cn);
       if (enew <= energy) {
         const double decrease = energy - enew;
-        c = cn;
-        x = xn;
-        a = std::move(an);
-        e = std::move(en);
+        ws.c.swap(ws.cn);
+        ws.x.swap(ws.xn);
         energy = enew;
         res.energy.push_back(energy);
         damping = std::max(1e-9, damping / 4.0);
@@ -241,7 +343,6 @@ SurfaceResult SurfaceSolver::run(const MeshIkExamples& ex, const MatrixXdR* cart
         if (decrease <= options_.tolerance * energy) res.converged = true;
       } else {
         damping = std::max(1e-4, damping * 10.0);
-        evaluate(c, a);  // restore the per-triangle state of the current point for descent()
       }
     }
     res.iterations = it + 1;
@@ -252,15 +353,12 @@ SurfaceResult SurfaceSolver::run(const MeshIkExamples& ex, const MatrixXdR* cart
     if (res.converged) break;
   }
   if (k == 0) res.converged = true;
-  res.vertices = x;
-  res.coefficients = c;
+  res.vertices = ws.x;
+  res.coefficients = ws.c;
   double ss = 0.0;
-  for (size_t i = 0; i < solver_.constrained().size(); ++i)
-    ss +=
-        (x.row(solver_.constrained()[i]) - targets.row(static_cast<Eigen::Index>(i))).squaredNorm();
-  res.landmark_rms_mm =
-      solver_.constrained().empty() ? 0.0 : std::sqrt(ss / solver_.constrained().size());
-  return res;
+  for (size_t i = 0; i < constrained.size(); ++i)
+    ss += (ws.x.row(constrained[i]) - targets.row(static_cast<Eigen::Index>(i))).squaredNorm();
+  res.landmark_rms_mm = constrained.empty() ? 0.0 : std::sqrt(ss / constrained.size());
 }
 
 }  // namespace facesketch

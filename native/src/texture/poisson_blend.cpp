@@ -74,16 +74,19 @@ void ldlt_solve_in_place(const SparseMatrix& L, const Eigen::VectorXd& D, Rows& 
 
 // What one solve allocates, kept per thread so the next solve (a texture blends four regions)
 // reuses memory that is already mapped instead of faulting fresh pages; released after a system
-// larger than kKeepUnknowns so a big texture does not pin its factor.
+// of more than kKeepUnknowns unknowns or a bounding box of more than kKeepBox texels, so a big
+// texture does not pin its factor (at 1024² a region has about 25,000 unknowns).
 struct Workspace {
   std::vector<int> index, px, py, component, stack;
   std::vector<char> has_dirichlet;
-  SparseMatrix lower, upper;
+  std::vector<int> outer, inner;  // the lower triangle, compressed by column
+  std::vector<double> values;
+  SparseMatrix upper;
   Eigen::MatrixXd rhs;
   Rows x, solution;
   Eigen::SimplicialLDLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>> ldlt;
 };
-constexpr int kKeepUnknowns = 1 << 16;
+constexpr size_t kKeepUnknowns = size_t{1} << 16, kKeepBox = size_t{1} << 21;
 
 void solve(const float* base, const float* guidance, int w, int h, int nc,
            const unsigned char* mask, const unsigned char* valid, float* out, Workspace& ws) {
@@ -197,9 +200,11 @@ void solve(const float* base, const float* guidance, int w, int h, int nc,
   // Normal equations: Σ_{q ∈ N(p)} (f_p − f_q) = Σ_{q ∈ N(p)} (g_p − g_q), f_q = base_q off Ω.
   // The lower triangle, built column by column (rows p, then its right and lower neighbours in Ω:
   // sorted, as setFromTriplets would leave them).
-  SparseMatrix& lower = ws.lower;
-  lower.resize(n, n);
-  lower.reserve(Eigen::VectorXi::Constant(n, 3));
+  std::vector<int>&outer = ws.outer, &inner = ws.inner;
+  std::vector<double>& values = ws.values;
+  outer.resize(static_cast<size_t>(n) + 1);
+  inner.clear();
+  values.clear();
   Eigen::MatrixXd& rhs = ws.rhs;
   rhs.setZero(n, nc);
   for (int p = 0; p < n; ++p) {
@@ -221,10 +226,17 @@ void solve(const float* base, const float* guidance, int w, int h, int nc,
         rhs(p, c) += b;
       }
     }
-    lower.insert(p, p) = diagonal;
-    for (int k = 0; k < nb; ++k) lower.insert(below[k], p) = -1.0;
+    outer[p] = static_cast<int>(inner.size());
+    inner.push_back(p);
+    values.push_back(diagonal);
+    for (int k = 0; k < nb; ++k) {
+      inner.push_back(below[k]);
+      values.push_back(-1.0);
+    }
   }
-  lower.makeCompressed();
+  outer[n] = static_cast<int>(inner.size());
+  const Eigen::Map<const SparseMatrix> lower(n, n, outer[n], outer.data(), inner.data(),
+                                            values.data());
 
   // The fill-reducing ordering and the factorisation SimplicialLDLT<…, Lower, AMDOrdering> would
   // make of `lower` (the same AMD input pattern, the same permuted upper triangle), without its
@@ -262,7 +274,7 @@ void poisson_blend_into(const float* base, const float* guidance, int w, int h, 
   thread_local std::unique_ptr<Workspace> kept;
   std::unique_ptr<Workspace> ws = kept ? std::move(kept) : std::make_unique<Workspace>();
   solve(base, guidance, w, h, nc, mask, valid, out, *ws);  // on an exception ws is released
-  if (ws->px.size() <= static_cast<size_t>(kKeepUnknowns)) kept = std::move(ws);
+  if (ws->px.size() <= kKeepUnknowns && ws->index.capacity() <= kKeepBox) kept = std::move(ws);
 }
 
 Image poisson_blend(const Image& base, const Image& guidance,
@@ -285,12 +297,14 @@ Image poisson_blend(const Image& base, const Image& guidance,
     throw std::invalid_argument("poisson_blend: valid has " + std::to_string(valid.size()) +
                                 " entries, expected 0 or width·height = " + std::to_string(texels));
   if (base.empty()) return base;
-  Image out;
+  Image out;  // a copy of base (huge pages advised before it is touched), solved in place
   out.width = base.width;
   out.height = base.height;
   out.channels = base.channels;
-  assign_texels(out.pixels, base.pixels.size(), 0.0f);
-  poisson_blend_into(base.pixels.data(), guidance.pixels.data(), base.width, base.height,
+  out.pixels.reserve(base.pixels.size());
+  advise_huge_pages(out.pixels.data(), base.pixels.size() * sizeof(float));
+  out.pixels.assign(base.pixels.begin(), base.pixels.end());
+  poisson_blend_into(out.pixels.data(), guidance.pixels.data(), base.width, base.height,
                      base.channels, mask.data(), valid.empty() ? nullptr : valid.data(),
                      out.pixels.data());
   return out;

@@ -106,7 +106,9 @@ UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
   if (gutter < 0 || gutter > std::max(width, height))
     throw std::invalid_argument("rasterize_uv: gutter must be 0.." + std::to_string(std::max(width, height)) +
                                 ", got " + std::to_string(gutter));
-  if (!uv.allFinite()) throw std::invalid_argument("rasterize_uv: uv coordinates are not finite");
+  // finite and within ±1e4 texture units, so every texel position below converts to int
+  if (!uv.allFinite() || (uv.array().abs() > 1e4).any())
+    throw std::invalid_argument("rasterize_uv: uv coordinates must be finite and within ±1e4");
   UvRaster r;
   r.width = width;
   r.height = height;

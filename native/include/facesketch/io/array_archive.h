@@ -24,6 +24,10 @@ class ArrayArchive {
   void put_string(const std::string& name, const std::string& value);
 
   bool has(const std::string& name) const;
+  /// True for an entry load() read through without keeping it (its finite values checked);
+  /// its shape in rows and cols.
+  bool skipped(const std::string& name, Eigen::Index* rows = nullptr,
+               Eigen::Index* cols = nullptr) const;
   /// Throws facesketch::Error naming the entry when it is missing or of another type.
   const MatrixXdR& matrix(const std::string& name) const;
   const MatrixXiR& int_matrix(const std::string& name) const;
@@ -51,6 +55,7 @@ class ArrayArchive {
   std::map<std::string, MatrixXdR> doubles_;
   std::map<std::string, MatrixXiR> ints_;
   std::map<std::string, std::string> strings_;
+  std::map<std::string, std::pair<Eigen::Index, Eigen::Index>> skipped_;
 };
 
 }  // namespace facesketch

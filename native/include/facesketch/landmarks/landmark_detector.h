@@ -69,7 +69,8 @@ class LandmarkDetector {
   LandmarkDetection detect(const Image& sketch, const LandmarkDetectorOptions& options = {}) const;
 
   /// Detect starting from initial points (#L by 2 pixels; `observed[i]` false marks a point to
-  /// ignore, e.g. an unplaced empty). At least 3 observed points are required.
+  /// ignore, e.g. an unplaced empty). At least 3 observed points are required, finite, within
+  /// one image size of the picture and not all at one place (else std::invalid_argument).
   LandmarkDetection detect(const Image& sketch, const Eigen::Ref<const MatrixXdR>& initial_points,
                            const std::vector<bool>& observed,
                            const LandmarkDetectorOptions& options = {}) const;

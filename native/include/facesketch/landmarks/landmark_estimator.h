@@ -1,11 +1,14 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/QR>
 #include <vector>
 
 #include "facesketch/landmarks/camera.h"
 #include "facesketch/prior/pca.h"
+#include "facesketch/shared_workspace.h"
 #include "facesketch/types.h"
 
 namespace facesketch {
@@ -50,8 +53,35 @@ struct LandmarkEstimate {
 /// depth (reprojection error 0 for them); unplaced ones are the PPCA's prediction.
 ///
 /// Construct once per model (precomputes W); estimate() takes about 2–3 ms for 83 landmarks.
+///
+/// Memory: the estimate() that takes a Workspace and a result allocates nothing once both have
+/// been through one estimate with the same number of placed landmarks (and max_iterations no
+/// larger than before). Thread safety: the estimator is immutable after construction; a
+/// Workspace (and a result) must be used by one call at a time, so give each thread its own. The
+/// estimate() without one uses the estimator's internal workspace when it is free, a private one
+/// otherwise (see SharedWorkspace): it is safe to call concurrently, and allocates only its
+/// result when uncontended. Results are bit-identical either way.
 class LandmarkEstimator {
  public:
+  /// Per-estimate scratch memory (a few kB), sized by the first estimate that uses it.
+  class Workspace {
+   public:
+    Workspace() = default;
+
+   private:
+    friend class LandmarkEstimator;
+    std::vector<int> ids, dims;         // placed landmarks; their x, y coordinates in the PPCA
+    Eigen::MatrixXd uv, centred, cov;   // placed 2D points (n by 2)
+    Eigen::MatrixXd wo, wtw, m, minv;   // W of the observed coordinates, WᵀW, M, M⁻¹
+    Eigen::VectorXd mo, flat, xo, r, wtr, fem, wf, fcoef;
+    Eigen::LLT<Eigen::MatrixXd> llt;
+    Eigen::MatrixXd a;                  // the parallel camera's least squares
+    Eigen::VectorXd b;
+    Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr;
+    MatrixXdR mean_points, projected;
+    Eigen::RowVectorXd centroid, mean_centroid;
+  };
+
   /// landmark_pca: PCA of #L·3 coordinates (x0 y0 z0 x1 ...). Throws std::invalid_argument if its
   /// dimension is not a multiple of 3 or it has no components.
   explicit LandmarkEstimator(const Pca& landmark_pca);
@@ -63,6 +93,11 @@ class LandmarkEstimator {
   LandmarkEstimate estimate(const Eigen::Ref<const MatrixXdR>& points,
                             const std::vector<bool>& observed, const Camera& camera,
                             const LandmarkEstimatorOptions& options = {}) const;
+  /// The same into `result` with the caller's workspace: no allocation after the first call.
+  /// On an exception `result` is left unspecified.
+  void estimate(const Eigen::Ref<const MatrixXdR>& points, const std::vector<bool>& observed,
+                const Camera& camera, const LandmarkEstimatorOptions& options,
+                Workspace& workspace, LandmarkEstimate& result) const;
 
   /// Project #L by 3 model-frame points with a camera (centre C or parallel scale s): #L by 2.
   static MatrixXdR project(const Eigen::Ref<const MatrixXdR>& points, const Camera& camera,
@@ -72,10 +107,14 @@ class LandmarkEstimator {
   double sigma2_ml() const { return sigma2_ml_; }
 
  private:
+  static void project_into(const Eigen::Ref<const MatrixXdR>& points, const Camera& camera,
+                           const Eigen::Vector3d& centre, double parallel_scale, MatrixXdR& uv);
+
   int num_landmarks_ = 0;
   Eigen::VectorXd mean_;
   Eigen::MatrixXd w_;  // D × q
   double sigma2_ml_ = 0.0;
+  SharedWorkspace<Workspace> workspace_;  // for the estimate() without a Workspace
 };
 
 }  // namespace facesketch

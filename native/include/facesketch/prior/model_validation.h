@@ -44,7 +44,8 @@ void validate_pca_entries(const ArrayArchive& archive, const std::string& prefix
 void validate_pca(const Pca& pca, Eigen::Index dim, const std::string& section,
                   Eigen::Index max_components = -1, bool components_loaded = true);
 /// Section template: mean_vertices #V by 3 (#V >= 3) finite, triangles #F by 3 (#F >= 1) with
-/// indices in 0..#V-1, uv #V by 2 finite.
+/// indices in 0..#V-1, uv #V by 2 in -1..2 (texture coordinates; the rasterizer converts them
+/// to texel indices).
 void validate_template(const StatisticalModel& model);
 /// Section landmarks: #L >= 1 vertices in 0..#V-1 and one name per landmark.
 void validate_landmarks(const StatisticalModel& model);

@@ -19,6 +19,13 @@ namespace facesketch {
 /// The normal matrix TᵀT + w CᵀC depends only on the rest mesh and the constrained vertex set, so
 /// it is factored once in the constructor and every solve() is two triangular solves per
 /// coordinate (the pattern of geometry-central's HeatMethodDistanceSolver).
+///
+/// The solve path needs no scratch memory: the right-hand side is assembled straight into the
+/// fill-reducing order of the factor, inside the output matrix, and solved and un-permuted there
+/// (along the permutation's cycles, computed here once). So solve(gradients, targets, vertices) and
+/// gradient_residual() allocate nothing once their output matrix has its size, and every const
+/// member may be called from several threads at once. They give the same numbers, bit for bit, as
+/// the Eigen expressions they replace (SimplicialLDLT::solve, the sparse products with T and TᵀM).
 class DeformationGradientSolver {
  public:
   /// rest: #V by 3; triangles: #F by 3; constrained: vertex indices (may be empty: then vertex 0
@@ -33,6 +40,10 @@ class DeformationGradientSolver {
   /// constrained vertices (ignored when there are none). Returns #V by 3.
   MatrixXdR solve(const Eigen::Ref<const MatrixXdR>& gradients,
                   const Eigen::Ref<const MatrixXdR>& targets) const;
+  /// The same into `vertices` (resized to #V by 3 only if it has another size): no allocation.
+  /// `vertices` must not share memory with `gradients` or `targets`.
+  void solve(const Eigen::Ref<const MatrixXdR>& gradients,
+             const Eigen::Ref<const MatrixXdR>& targets, MatrixXdR& vertices) const;
 
   /// Right-hand side Tᵀ·M·A for given gradients (#V by 3), exposed for Gauss–Newton callers.
   Eigen::MatrixXd gradient_rhs(const Eigen::Ref<const MatrixXdR>& gradients) const;
@@ -45,6 +56,10 @@ class DeformationGradientSolver {
   const Eigen::SparseMatrix<double>& weighted_transpose() const { return op_t_m_; }
   /// The per-triangle gradient of given vertex positions, T x (#F by 9).
   MatrixXdR apply_gradient(const Eigen::Ref<const MatrixXdR>& vertices) const;
+  /// The residual T x − A of vertex positions against gradients (#F by 9) into `residual`
+  /// (resized only if needed; must not share memory with the inputs): no allocation.
+  void gradient_residual(const Eigen::Ref<const MatrixXdR>& vertices,
+                         const Eigen::Ref<const MatrixXdR>& gradients, MatrixXdR& residual) const;
 
   int num_vertices() const { return num_vertices_; }
   int num_triangles() const { return static_cast<int>(area_.size()); }
@@ -64,6 +79,19 @@ class DeformationGradientSolver {
   Eigen::SparseMatrix<double> op_t_m_;  // V × 3F, Tᵀ·M
   Eigen::VectorXd area_;
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+  // The allocation-free solve path, set up once by the constructor:
+  Eigen::SparseMatrix<double, Eigen::RowMajor> op_rows_;  // T by rows (the 3 weights of each row)
+  Eigen::SparseMatrix<double, Eigen::RowMajor> rhs_rows_;  // TᵀM by rows, in the factor's order
+  std::vector<int> rhs_offset_;    // per entry of rhs_rows_: its column 3j + c as 9j + c
+  Eigen::VectorXd inv_d_;          // 1/D of the factorisation P N Pᵀ = L D Lᵀ
+  std::vector<int> constraint_rows_;  // P(c) of each constrained vertex c
+  std::vector<int> perm_cycles_;   // P's cycles of length > 1, each followed by -1
+  bool direct_solve_ = false;      // the factor has the layout the direct path assumes
+
+  void check_gradients(const Eigen::Ref<const MatrixXdR>& g) const;
+  void check_targets(const Eigen::Ref<const MatrixXdR>& targets) const;
+  template <class Kernel>
+  void residual_rows(const Eigen::Ref<const MatrixXdR>& v, Kernel&& kernel) const;
 };
 
 }  // namespace facesketch

@@ -1,10 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <vector>
 
 #include "facesketch/prior/eigen_surfaces.h"
+#include "facesketch/shared_workspace.h"
 #include "facesketch/surface/deformation_gradient_solver.h"
 #include "facesketch/types.h"
 
@@ -60,8 +62,41 @@ struct MeshIkExamples {
 ///
 /// Eq. 5 (cartoon blending, section 6.2) uses the same machinery: targets
 /// (1 − β)·A_h(c) + β·A_c for a fixed cartoon gradient field A_c.
+///
+/// Prefactor once, re-solve without allocating (the libigl/eos pattern): everything a solve
+/// needs that depends only on the mesh is built by the constructor, per example set by prepare(),
+/// and the per-solve memory lives in a Workspace. The calls that take a Workspace and a result
+/// allocate nothing once both have been through one solve of the same sizes (#F, #V, #K; a
+/// Gauss–Newton result keeps max_iterations + 1 energies of capacity). Thread safety: the solver
+/// itself is immutable after construction; a Workspace (and a result) must be used by one call at
+/// a time, so give each thread its own. The calls without one use the solver's internal
+/// workspace when it is free, a private one otherwise (see SharedWorkspace): they are safe to call
+/// concurrently, and allocate only their result (vertices, coefficients, energies) when
+/// uncontended. Results are bit-identical either way.
 class SurfaceSolver {
  public:
+  /// Per-solve scratch memory (about 0.4 kB per triangle), sized by the first solve that uses it.
+  class Workspace {
+   public:
+    Workspace() = default;
+
+   private:
+    friend class SurfaceSolver;
+    struct Triangle {              // per-triangle state at the last evaluated c
+      Eigen::Matrix3d rot, rs;     // exp(log R_j(c)) and R·S
+      Eigen::Vector3d omega;       // log R_j(c)
+      double theta, sin_theta, cos_theta;  // ‖ω‖ and its sine and cosine
+    };
+    void reserve(int num_triangles, int num_vertices, int count);
+    std::vector<Triangle> triangle;
+    MatrixXdR a, e;                // targets A(c) and residual T x − A (#F by 9)
+    MatrixXdR x, xn;               // current and trial vertices
+    Eigen::VectorXd f3, f6;        // blended log R, S (evaluate), their adjoints (descent)
+    Eigen::VectorXd c, cn, step, g, g2;
+    Eigen::MatrixXd h, hd;         // Gauss–Newton matrix, damped
+    Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  };
+
   /// rest: the mean face (#V by 3) the features are relative to; triangles #F by 3; constrained:
   /// the landmark vertices. The normal matrix is factored here, once.
   SurfaceSolver(const Eigen::Ref<const MatrixXdR>& rest,
@@ -70,7 +105,8 @@ class SurfaceSolver {
 
   /// MeshIK over an example set (rows 0..K of log_rotation/stretch; row 0 the base) to the
   /// constraint targets (#C by 3). Throws std::invalid_argument on size mismatches or
-  /// non-finite targets.
+  /// non-finite targets. Prepares the examples on every call (allocates): for repeated solves
+  /// prepare() once.
   SurfaceResult solve(const EigenSurfaces& examples,
                       const Eigen::Ref<const MatrixXdR>& targets) const;
   /// Lay out an example set for this solver (cost: one Jacobian and #K·3 triangular solves).
@@ -78,28 +114,42 @@ class SurfaceSolver {
   /// The same with a prepared example set (no per-call setup: the live-update path).
   SurfaceResult solve(const MeshIkExamples& examples,
                       const Eigen::Ref<const MatrixXdR>& targets) const;
+  /// The same into `result` with the caller's workspace: no allocation after the first call.
+  /// On an exception `result` is left unspecified.
+  void solve(const MeshIkExamples& examples, const Eigen::Ref<const MatrixXdR>& targets,
+             Workspace& workspace, SurfaceResult& result) const;
 
   /// Eq. 5: MeshIK whose per-triangle targets are (1 − β)·A(c) + β·cartoon (cartoon: #F by 9
   /// gradients relative to the rest mesh), β in [0, 1].
   SurfaceResult solve_blend(const MeshIkExamples& examples,
                             const Eigen::Ref<const MatrixXdR>& cartoon, double beta,
                             const Eigen::Ref<const MatrixXdR>& targets) const;
+  /// The same into `result` with the caller's workspace: no allocation after the first call.
+  void solve_blend(const MeshIkExamples& examples, const Eigen::Ref<const MatrixXdR>& cartoon,
+                   double beta, const Eigen::Ref<const MatrixXdR>& targets, Workspace& workspace,
+                   SurfaceResult& result) const;
 
   /// The linear case: vertices for fixed gradients (#F by 9) and targets.
   MatrixXdR solve_gradients(const Eigen::Ref<const MatrixXdR>& gradients,
                             const Eigen::Ref<const MatrixXdR>& targets) const;
+  /// The same into `vertices` (#V by 3; resized only if needed): no allocation, no workspace.
+  void solve_gradients(const Eigen::Ref<const MatrixXdR>& gradients,
+                       const Eigen::Ref<const MatrixXdR>& targets, MatrixXdR& vertices) const;
 
   const DeformationGradientSolver& gradient_solver() const { return solver_; }
   const SurfaceSolverOptions& options() const { return options_; }
 
  private:
-  SurfaceResult run(const MeshIkExamples& examples, const MatrixXdR* cartoon, double beta,
-                    const Eigen::Ref<const MatrixXdR>& targets) const;
+  void check_blend(const Eigen::Ref<const MatrixXdR>& cartoon, double beta) const;
+  void run(const MeshIkExamples& examples, const Eigen::Ref<const MatrixXdR>* cartoon,
+           double beta, const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws,
+           SurfaceResult& result) const;
 
   SurfaceSolverOptions options_;
   DeformationGradientSolver solver_;
   std::vector<Eigen::Matrix3d> tangent_;  // per-triangle projector onto the rest triangle's plane
   double total_area_ = 0.0;
+  SharedWorkspace<Workspace> workspace_;  // for the calls without a Workspace
 };
 
 }  // namespace facesketch

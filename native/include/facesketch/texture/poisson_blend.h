@@ -31,8 +31,12 @@ namespace facesketch {
 /// copied from `base` unchanged. An empty Ω returns `base`.
 ///
 /// The sparse system covers Ω only (indexed within Ω's bounding box); it is factored once
-/// (sparse LDLᵀ with an AMD ordering: exactly Eigen's SimplicialLDLT) and solved for all channels
-/// together. Deterministic.
+/// (sparse LDLᵀ with an AMD ordering: exactly Eigen's SimplicialLDLT<…, Lower>, bit for bit) and
+/// solved for all channels together. Where the base equals the guidance on every Dirichlet
+/// neighbour (the region's texture is the base's own, as when one subject wins neighbouring
+/// regions), f = g is the exact solution and is returned without building the system. The
+/// solver's scratch memory is kept per thread between calls (up to 65,536 unknowns), so the
+/// regions of one texture do not fault in fresh pages each. Deterministic.
 ///
 /// Throws std::invalid_argument on mismatched sizes or channels, or non-finite values in the
 /// texels the system reads; facesketch::Error if the factorisation or solve fails.

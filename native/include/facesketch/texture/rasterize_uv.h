@@ -30,6 +30,7 @@ struct UvRaster {
 /// covered neighbour in the order (dx, dy) = (−1, −1), (0, −1), (1, −1), (−1, 0), (1, 0),
 /// (−1, 1), (0, 1), (1, 1). The rings are grown from the previous ring's texels only, so the
 /// cost is that of the covered area plus the gutter, not gutter × width × height.
+/// UVs must be finite and within ±1e4 (std::invalid_argument otherwise).
 UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
                       const Eigen::Ref<const MatrixXiR>& triangles, int width, int height,
                       int gutter = 2);
