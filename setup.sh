@@ -11,7 +11,7 @@ repo="$(pwd)"
 
 # ---- Debian packages (Debian 12 and 13). Python comes from the venvs below, not from apt.
 PACKAGES=(cmake g++ make pkg-config libeigen3-dev libopenimageio-dev openimageio-tools
-          libgtest-dev blender xvfb xauth imagemagick fonts-dejavu-core zlib1g-dev)
+          libgtest-dev blender xvfb xauth imagemagick fonts-dejavu-core zlib1g-dev clang)
 # Debian 13 has no pyenv Python 3.13 of its own for the Blender 5.x wheel: use Debian's.
 if [ -r /etc/debian_version ] && [ "$(cut -d. -f1 /etc/debian_version)" -ge 13 ] 2>/dev/null; then
   PACKAGES+=(python3.13-dev python3.13-venv)
@@ -27,6 +27,17 @@ if [ ${#missing[@]} -gt 0 ]; then
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -o DPkg::Lock::Timeout=600 -qq
   $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 "${missing[@]}"
+fi
+
+# libFuzzer and the sanitizer runtimes of Debian's default clang (tools/fuzz.sh, tools/sanitize.sh).
+clang_major="$(clang --version | sed -n 's/.*clang version \([0-9]*\).*/\1/p' | head -1)"
+if [ -n "$clang_major" ] && ! dpkg-query -W -f='${Status}' "libclang-rt-$clang_major-dev" 2>/dev/null | grep -q "install ok installed"; then
+  echo "== installing libclang-rt-$clang_major-dev"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 "libclang-rt-$clang_major-dev" ||
+    { $SUDO apt-get update -o DPkg::Lock::Timeout=600 -qq &&
+      $SUDO apt-get install -y -q -o DPkg::Lock::Timeout=600 "libclang-rt-$clang_major-dev"; }
 fi
 
 data="${FACESKETCH_DATA:-$(cd .. && pwd)/shared/data}"

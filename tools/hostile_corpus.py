@@ -558,7 +558,7 @@ def main(argv=None) -> int:
                 (["detect", sk, "--out", lm, "--initial", lm], "out = initial")):
             expect = "accept" if "accepted" in note else "refuse"
             pre = set(p.name for p in rdir.iterdir()) if "report.json" in note else ()
-            r = measured(args, rdir if "report.json" in note else None, expect)
+            r = measured(args, None, expect)  # partial writes are checked here, below
             if "report.json" in note:
                 now = set(p.name for p in rdir.iterdir())
                 if now - set(pre) - {"report.json"}:

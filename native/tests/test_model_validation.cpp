@@ -267,6 +267,8 @@ std::vector<Corruption> corruptions() {
        "'skin_tones.means'"},
       // detector
       {"detector levels 9", set_i("detector.header", 0, 1, 9), "detector", "out of range"},
+      {"detector blur 1e300", set_d("detector.options", 0, 1, 1e300), "detector",
+       "out of range"},
       {"detector 3 images", set_i("detector.header", 0, 5, 3), "detector",
        "trained on 3 images (expected >= 10)"},
       {"detector version", set_i("detector.header", 0, 0, 7), "detector", "detector version 7"},

@@ -153,6 +153,13 @@ class ModelBundle:
         parent = self.root.parent
         return parent if self.root.name == SUBDIR and (parent / "dataset").is_dir() else None
 
+    def check_model(self, model) -> None:
+        """Refuse a bundle whose manifest and model file disagree (BundleError naming it)."""
+        if len(self.train_subjects) != model.num_subjects:
+            raise BundleError(f"{self.root / MANIFEST}: lists {len(self.train_subjects)} training "
+                              f"subjects, {self.model_file.name} has {model.num_subjects}; "
+                              "reinstall or rebuild the bundle")
+
     def __repr__(self) -> str:
         return f"ModelBundle({str(self.root)!r})"
 

@@ -99,13 +99,19 @@ class Detector:
     def __init__(self, model: os.PathLike | str | None = None, statistical_model=None):
         self.fs = _native.load()
         self.model_file = None
+        bundle = None
         if statistical_model is None:
             p = _bundle.resolve(model)
             # A bare model file (model building, tests) or a bundle / a model directory.
-            self.model_file = p if p.suffix == ".fsm" and p.is_file() else \
-                _bundle.ModelBundle.open(p).model_file
+            if p.suffix == ".fsm" and p.is_file():
+                self.model_file = p
+            else:
+                bundle = _bundle.ModelBundle.open(p)
+                self.model_file = bundle.model_file
         m = statistical_model or self.fs.load_statistical_model(
             str(self.model_file), groups=[], vertex_pca=False, detector=True)
+        if bundle is not None:
+            bundle.check_model(m)
         if not m.has_detector:
             raise DetectorMissing(
                 f"{self.model_file or 'the model'}: the model has no landmark detector; rebuild it "

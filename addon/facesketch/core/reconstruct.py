@@ -87,6 +87,7 @@ class Reconstructor:
         self.model_dir = self.bundle.build_dir or self.bundle.root
         self.model = self.fs.load_statistical_model(str(f), groups=groups, vertex_pca=vertex_pca,
                                                     detector=detector)
+        self.bundle.check_model(self.model)
         m = self.model
         self.mean = np.asarray(m.mean_vertices)
         self.triangles = np.asarray(m.triangles)

@@ -56,7 +56,8 @@ namespace {
 void check_options(const ActiveShapeModelOptions& o) {
   if (o.levels < 1 || o.levels > 6 || o.profile_half_length < 1 || o.profile_half_length > 20 ||
       o.search_half_length < 1 || o.search_half_length > 20 || !(o.canonical_face_size >= 32) ||
-      !(o.canonical_face_size <= 2048) || !(o.blur_sigma >= 0) || !(o.min_explained_variance > 0) ||
+      !(o.canonical_face_size <= 2048) || !(o.blur_sigma >= 0) || !(o.blur_sigma <= 100) ||
+      !(o.min_explained_variance > 0) ||
       !(o.min_explained_variance <= 1) || o.max_shape_components < 1 ||
       !(o.covariance_regularization >= 0))
     throw std::invalid_argument("ActiveShapeModelOptions: a value is out of range (levels " +

@@ -117,7 +117,7 @@ std::vector<InkImage> canonical_pyramid(const Image& picture, const InkLevels& i
   }
   // canonical pixels: means of m x m bilinear samples of the reduced image over the footprint
   const double rscale = 1.0 / (f.scale * factor);  // reduced pixels per canonical pixel
-  const int m = std::clamp(static_cast<int>(std::ceil(rscale - 1e-9)), 1, 4);
+  const int m = static_cast<int>(std::clamp(std::ceil(rscale - 1e-9), 1.0, 4.0));
   const double inv_m2 = 1.0 / (m * m);
   InkImage base(size, size);
   for (int y = 0; y < size; ++y)

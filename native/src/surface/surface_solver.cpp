@@ -38,7 +38,8 @@ Eigen::Matrix3d left_jacobian(const Eigen::Vector3d& w, double t, double sin_t, 
 
 // rotation_exp(omega) (prior/polar_decomposition.cpp: Eigen::AngleAxisd(θ, ω/θ).toRotationMatrix()
 // for θ = ‖ω‖ ≥ 1e-12, else I + [ω]×), spelled out so that θ, sin θ and cos θ are kept for the
-// left Jacobian. Element-wise arithmetic only, in Eigen's order: the same bits.
+// left Jacobian. Element-wise arithmetic only, in Eigen's order: the same bits (keep it in step
+// with rotation_exp, which prepare() uses for the Gauss–Newton matrix).
 void rotation_exp_kept(const Eigen::Vector3d& omega, Eigen::Matrix3d& r, double& theta,
                        double& sin_t, double& cos_t) {
   theta = omega.norm();
@@ -246,7 +247,8 @@ void SurfaceSolver::run(const MeshIkExamples& ex, const Eigen::Ref<const MatrixX
   const Eigen::VectorXd& area = solver_.areas();
   const std::vector<int>& constrained = solver_.constrained();
 
-  // Per-triangle targets A(c) into ws.a, with the rotation and R·S kept for the adjoint.
+  // Per-triangle targets A(c) into ws.a, with the rotation and R·S kept for the adjoint (in
+  // ws.triangle; ws.f3 and ws.f6 hold the blended features here and the adjoint in descent()).
   auto evaluate = [&](const Eigen::VectorXd& c) {
     const Eigen::VectorXd* lr = &ex.log_rotation0;
     const Eigen::VectorXd* st = &ex.stretch0;
@@ -289,7 +291,6 @@ void SurfaceSolver::run(const MeshIkExamples& ex, const Eigen::Ref<const MatrixX
     for (int j = 0; j < nf; ++j) {
       const Workspace::Triangle& t = ws.triangle[j];
       const Eigen::Matrix3d ej = Eigen::Map<const Row9>(ws.e.row(j).data());
-      // R S T: for β = 0 it is A_j, kept by evaluate().
       const Eigen::Matrix3d q = t.rs * tangent_[j] * ej.transpose();
       const Eigen::Vector3d qv(q(1, 2) - q(2, 1), q(2, 0) - q(0, 2), q(0, 1) - q(1, 0));
       gq.segment<3>(3 * j) =
@@ -309,6 +310,9 @@ void SurfaceSolver::run(const MeshIkExamples& ex, const Eigen::Ref<const MatrixX
   res.energy.reserve(static_cast<size_t>(options_.max_iterations) + 1);
   res.iterations = 0;
   res.converged = false;
+  // ws.triangle, ws.a and ws.e always describe the point last evaluated. A rejected trial point
+  // is followed by another trial or by the end, never by descent(), so the current point's state
+  // needs no restoring (the old code re-evaluated it after each rejection, for nothing).
   ws.c.setZero();
   evaluate(ws.c);
   solver_.solve(ws.a, targets, ws.x);
@@ -318,9 +322,7 @@ void SurfaceSolver::run(const MeshIkExamples& ex, const Eigen::Ref<const MatrixX
   ws.h.diagonal().array() += mu;
   double damping = 1e-6;
   for (int it = 0; it < options_.max_iterations && k > 0; ++it) {
-    // The triangle state and ws.e are those of the current point c: evaluate() and energy_of()
-    // have last run on it (a rejected trial is always followed by another evaluate() or the end).
-    descent(ws.c);
+    descent(ws.c);  // at the current point: the last evaluate() and energy_of() were of it
     bool accepted = false;
     for (int attempt = 0; attempt < 10 && !accepted; ++attempt) {
       ws.hd = ws.h;

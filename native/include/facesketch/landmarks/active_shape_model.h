@@ -19,7 +19,7 @@ struct ActiveShapeModelOptions {
   int profile_half_length = 8;  ///< k: a profile has 2k + 1 gradient samples
   int search_half_length = 3;   ///< n_s: candidates at −n_s..n_s level pixels along the normal
   double canonical_face_size = 256;      ///< level-0 size of the ink box, pixels
-  double blur_sigma = 2.0;               ///< Gaussian blur of every level, level pixels
+  double blur_sigma = 2.0;               ///< Gaussian blur of every level, level pixels (0..100)
   double min_explained_variance = 0.98;  ///< shape PCA
   int max_shape_components = 40;
   double covariance_regularization =

@@ -75,7 +75,7 @@ struct MeshIkExamples {
 /// uncontended. Results are bit-identical either way.
 class SurfaceSolver {
  public:
-  /// Per-solve scratch memory (about 0.4 kB per triangle), sized by the first solve that uses it.
+  /// Per-solve scratch memory (about 0.5 kB per triangle), sized by the first solve that uses it.
   class Workspace {
    public:
     Workspace() = default;
