@@ -15,7 +15,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 root=$PWD
 build=${FACESKETCH_FUZZ_BUILD:-$root/build/fuzz}
-targets=(fuzz_model_loader fuzz_png_unfilter fuzz_detector_image)
+# shellcheck disable=SC2206
+targets=(${FACESKETCH_FUZZ_TARGETS:-fuzz_model_loader fuzz_png_unfilter fuzz_detector_image})
 update=0
 seconds=60
 case "${1:-}" in
@@ -52,6 +53,11 @@ status=0
 for t in "${targets[@]}"; do
   bin=$build/native/fuzz/$t
   seeds=$root/native/fuzz/corpus/$t
+  if [ ! -d "$seeds" ] || [ -z "$(ls -A "$seeds")" ]; then
+    echo "fuzz: $t: no seed corpus in $seeds (tools/fuzz.sh --update-corpus writes it)"
+    status=1
+    continue
+  fi
   mkdir -p "$build/corpus/$t" "$build/artifacts/$t"
   t0=$SECONDS
   if ! "$bin" -runs=0 -timeout=30 -artifact_prefix="$build/artifacts/$t/" "$seeds" \
