@@ -74,34 +74,41 @@ StatisticalModel minimal_model(bool detector) {
   return m;
 }
 
+// (No .fsm extension: the repository ignores *.fsm, built models.)
 void model_corpus(const fs::path& dir) {
   fs::create_directories(dir);
-  save_statistical_model(minimal_model(true), (dir / "minimal_with_detector.fsm").string());
-  save_statistical_model(minimal_model(false), (dir / "minimal.fsm").string());
+  save_statistical_model(minimal_model(true), (dir / "minimal_with_detector").string());
+  save_statistical_model(minimal_model(false), (dir / "minimal").string());
   ArrayArchive empty;
-  empty.save((dir / "empty_archive.fsm").string(), StatisticalModel::kKind,
+  empty.save((dir / "empty_archive").string(), StatisticalModel::kKind,
              StatisticalModel::kFormatVersion);
   // the crashes, each one field of the minimal model (checksums valid)
   auto variant = [&](const std::string& name, auto change) {
-    ArrayArchive a = ArrayArchive::load((dir / "minimal_with_detector.fsm").string(),
+    ArrayArchive a = ArrayArchive::load((dir / "minimal_with_detector").string(),
                                         StatisticalModel::kKind, StatisticalModel::kFormatVersion);
     change(a);
     a.save((dir / name).string(), StatisticalModel::kKind, StatisticalModel::kFormatVersion);
   };
-  variant("total_variance_0x0.fsm",
+  variant("total_variance_0x0",
           [](ArrayArchive& a) { a.put("landmark_pca.total_variance", MatrixXdR(0, 0)); });
-  variant("box_aspect_0x0.fsm",
+  variant("box_aspect_0x0",
           [](ArrayArchive& a) { a.put("detector.box_aspect", MatrixXdR(0, 0)); });
-  variant("neighbour_84.fsm", [](ArrayArchive& a) {
+  variant("neighbour_84", [](ArrayArchive& a) {
     MatrixXiR nb = a.int_matrix("detector.neighbours");
     nb(1, 1) = 84;
     a.put("detector.neighbours", nb);
   });
-  variant("likelihood_1_tone.fsm", [](ArrayArchive& a) {
+  variant("likelihood_1_tone", [](ArrayArchive& a) {
     a.put("skin_tones.likelihood", MatrixXdR(a.matrix("skin_tones.likelihood").leftCols(1)));
   });
+  // regression (test_fuzz_regressions.cpp): a shape component entry of 8.8e199
+  variant("regression_shape_component_1e200", [](ArrayArchive& a) {
+    MatrixXdR c = a.matrix("detector.shape.components");
+    c(0, 4) = 8.79345e199;
+    a.put("detector.shape.components", c);
+  });
   // the 62-byte file: a byte string of 2^40 bytes declared with cols = 0
-  fuzz::Bytes b62 = read(dir / "empty_archive.fsm");
+  fuzz::Bytes b62 = read(dir / "empty_archive");
   b62.resize(b62.size() - 16);  // drop the entry count and the checksum
   auto u32 = [&](std::uint32_t x) { b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 4); };
   auto u64 = [&](std::uint64_t x) { b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 8); };
@@ -111,7 +118,7 @@ void model_corpus(const fs::path& dir) {
   b62.push_back(3);
   u64(1ULL << 40);
   u64(0);
-  write(dir / "bytes_cols_0.fsm", b62);
+  write(dir / "bytes_cols_0", b62);
 }
 
 void png_corpus(const fs::path& dir) {

@@ -4,11 +4,16 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <limits>
 #include <stdexcept>
 #include <vector>
 
 #include "../src/landmarks/asm_common.h"
+#include "facesketch/error.h"
+#include "facesketch/io/array_archive.h"
+#include "facesketch/prior/statistical_model.h"
 #include "facesketch/landmarks/landmark_detector.h"
 #include "facesketch/texture/rasterize_uv.h"
 #include "test_models.h"
@@ -100,4 +105,44 @@ TEST(FuzzRegressions, RasterizeUvRefusesCoordinatesBeyondTheIntRange) {
   MatrixXdR uv(3, 2);
   uv << 0, 0, 1, 0, 0, 1;
   EXPECT_GT(rasterize_uv(uv, tri, 64, 64, 2).covered(), 1000);
+}
+
+// fuzz_model_loader (crash-e399b62c…): a detector whose shape component had one entry of
+// 8.8e199 (finite, so it passed) loaded; fitting a shape overflowed to NaN and
+// fit_similarity_2d's std::invalid_argument escaped fit_shape. PCA components must have unit
+// norm now, the detector's shape model be a Procrustes one (centred unit-norm mean, orthonormal
+// centred components, bounded variance), and a fit that fails numerically is facesketch::Error.
+TEST(FuzzRegressions, AShapeComponentOf1e200IsRefusedOnLoad) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "facesketch_regression_component.fsm").string();
+  save_statistical_model(test::synthetic_model(), path);
+  ArrayArchive a =
+      ArrayArchive::load(path, StatisticalModel::kKind, StatisticalModel::kFormatVersion);
+  MatrixXdR c = a.matrix("detector.shape.components");
+  c(0, 4) = 8.79345e199;
+  a.put("detector.shape.components", c);
+  a.save(path, StatisticalModel::kKind, StatisticalModel::kFormatVersion);
+  try {
+    load_statistical_model(path);
+    ADD_FAILURE() << "loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("section detector.shape: component 0 has norm"),
+              std::string::npos)
+        << e.what();
+  }
+  std::remove(path.c_str());
+  // in memory: the detector refuses it, and other non-Procrustes shape models
+  ActiveShapeModel d = test::synthetic_detector(kPoints);
+  d.shape.components(0, 4) = 8.79345e199;
+  EXPECT_THROW(LandmarkDetector{d}, std::invalid_argument);
+  d = test::synthetic_detector(kPoints);
+  d.shape.mean *= 3.0;
+  EXPECT_THROW(LandmarkDetector{d}, std::invalid_argument);
+  d = test::synthetic_detector(kPoints);
+  d.shape.components.row(1) = d.shape.components.row(0);
+  EXPECT_THROW(LandmarkDetector{d}, std::invalid_argument);
+  d = test::synthetic_detector(kPoints);
+  d.shape.variances *= 1e3;
+  d.shape.total_variance *= 1e3;
+  EXPECT_THROW(LandmarkDetector{d}, std::invalid_argument);
 }

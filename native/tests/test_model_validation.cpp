@@ -188,6 +188,8 @@ std::vector<Corruption> corruptions() {
          a.put("landmark_pca.components", c);
        },
        "landmark_pca", "components is"},
+      {"pca component norm", set_d("landmark_pca.components", 1, 3, 1e6), "landmark_pca",
+       "component 1 has norm"},
       {"pca negative variance", set_d("landmark_pca.variances", 0, 1, -1.0), "landmark_pca",
        "variance 1 is -1"},
       {"pca total NaN", set_d("landmark_pca.total_variance", 0, 0, kNaN), "landmark_pca",
@@ -287,6 +289,9 @@ std::vector<Corruption> corruptions() {
       {"pose far away", set_d("detector.pose", 0, 2, 1e300), "detector", "is not a pose"},
       {"p90 zero", set_d("detector.profile_cost_p90.0", 0, 3, 0.0), "detector",
        "profile_cost_p90.0 has a value"},
+      {"detector shape mean scaled",
+       [](A& a) { a.put("detector.shape.mean", MatrixXdR(doubles(a, "detector.shape.mean") * 2.0)); },
+       "detector", "the shape mean is not centred with unit norm"},
       {"detector shape dimension", narrower_pca("detector.shape"), "detector.shape",
        "mean has 17 values (expected 18)"},
       {"detector missing pose", [](A& a) { a.take_matrix("detector.pose"); }, "detector",

@@ -71,8 +71,15 @@ inline ActiveShapeModel synthetic_detector(int landmarks, std::uint64_t seed = 7
     m.shape.mean[2 * i + 1] = 1.2 * std::sin(a);
   }
   m.shape.mean.normalize();
-  const Eigen::MatrixXd q =
-      Eigen::HouseholderQR<Eigen::MatrixXd>(random_matrix(2 * l, 3, seed)).householderQ();
+  // orthonormal centred components (as a Procrustes PCA's): QR of centred random columns
+  Eigen::MatrixXd r = random_matrix(2 * l, 3, seed);
+  for (int c = 0; c < 2; ++c)
+    for (int j = 0; j < 3; ++j) {
+      double mean = 0;
+      for (int i = 0; i < l; ++i) mean += r(2 * i + c, j) / l;
+      for (int i = 0; i < l; ++i) r(2 * i + c, j) -= mean;
+    }
+  const Eigen::MatrixXd q = Eigen::HouseholderQR<Eigen::MatrixXd>(r).householderQ();
   m.shape.components = q.leftCols(3).transpose();
   m.shape.variances = Eigen::Vector3d(0.01, 0.005, 0.002);
   m.shape.total_variance = 0.02;

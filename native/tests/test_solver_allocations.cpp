@@ -310,6 +310,31 @@ TEST(SolverAllocations, BlendAndLinearSolvesAllocateNothingAfterTheFirstCall) {
   EXPECT_TRUE(same_bits(e, MatrixXdR(dgs.apply_gradient(x) - f.cartoon)));
 }
 
+TEST(SolverAllocations, TheDirectSolvePathGivesEigensBits) {
+  // The allocation-free vertex solve and T x repeat the operations of the Eigen expressions
+  // they replace; a change of Eigen's factor layout or kernels would show here.
+  const SurfaceFixture& f = surface_fixture();
+  const SurfaceSolver solver(f.model.mean_vertices, f.model.triangles, f.model.landmark_vertices);
+  const DeformationGradientSolver& dgs = solver.gradient_solver();
+  const MatrixXdR t = targets_of(f, 6, 9);
+  Eigen::MatrixXd rhs = dgs.gradient_rhs(f.cartoon);
+  for (size_t i = 0; i < dgs.constrained().size(); ++i)
+    rhs.row(dgs.constrained()[i]) += dgs.constraint_weight() * t.row(static_cast<Eigen::Index>(i));
+  MatrixXdR x;
+  dgs.solve(f.cartoon, t, x);
+  EXPECT_TRUE(same_bits(x, dgs.solve_normal(rhs)));
+
+  const Eigen::MatrixXd tx = dgs.gradient_operator() * Eigen::MatrixXd(x);  // row 3j+c, col r
+  MatrixXdR expected(dgs.num_triangles(), 9);
+  for (Eigen::Index j = 0; j < expected.rows(); ++j)
+    for (int c = 0; c < 3; ++c)
+      for (int r = 0; r < 3; ++r) expected(j, 3 * r + c) = tx(3 * j + c, r);
+  EXPECT_TRUE(same_bits(dgs.apply_gradient(x), expected));
+  MatrixXdR e;
+  dgs.gradient_residual(x, f.cartoon, e);
+  EXPECT_TRUE(same_bits(e, MatrixXdR(expected - f.cartoon)));
+}
+
 TEST(SolverAllocations, SurfaceCallsWithoutAWorkspaceAllocateOnlyTheirResult) {
   const SurfaceFixture& f = surface_fixture();
   const SurfaceSolver solver(f.model.mean_vertices, f.model.triangles, f.model.landmark_vertices);

@@ -226,6 +226,27 @@ void validate_active_shape_model(const ActiveShapeModel& m, const std::string& s
              std::to_string(m.neighbours(i, j)) + " (expected 0.." + std::to_string(l - 1) + ")");
   validate_pca(m.shape, 2 * l, section + ".shape", m.num_training_images - 1);
   if (m.shape.num_components() < 1) fail("the shape model has no components");
+  // A Procrustes shape model (the fit iterates on it): a centred unit-norm mean, orthonormal
+  // centred components, and at most the total variance of shapes of norm <= 1 about it.
+  const auto centroid = [l](const double* x) {
+    return Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>>(x, l, 2)
+        .colwise()
+        .mean()
+        .norm();
+  };
+  if (!(std::abs(m.shape.mean.norm() - 1.0) <= 1e-6) || !(centroid(m.shape.mean.data()) <= 1e-6))
+    fail("the shape mean is not centred with unit norm");
+  const Eigen::Index k = m.shape.num_components();
+  const Eigen::MatrixXd gram = m.shape.components * m.shape.components.transpose();
+  if (!((gram - Eigen::MatrixXd::Identity(k, k)).cwiseAbs().maxCoeff() <= 1e-6))
+    fail("the shape components are not orthonormal");
+  for (Eigen::Index i = 0; i < k; ++i)
+    if (!(centroid(m.shape.components.row(i).data()) <= 1e-6))
+      fail("shape component " + std::to_string(i) + " is not centred");
+  const double n = m.num_training_images;
+  if (!(m.shape.total_variance <= 4.0 * n / (n - 1)))
+    fail("the shape total_variance " + std::to_string(m.shape.total_variance) +
+         " exceeds that of unit-norm shapes (" + std::to_string(4.0 * n / (n - 1)) + ")");
   const double size = m.canonical_image_size(), reach = 1000.0 * size;
   if (!(m.pose_scale >= size / 1000.0 && m.pose_scale <= reach) || !std::isfinite(m.pose_rotation) ||
       !(std::abs(m.pose_translation.x()) <= reach) || !(std::abs(m.pose_translation.y()) <= reach))

@@ -28,7 +28,8 @@ struct ShapeFit {
   double mahalanobis2 = 0.0;  ///< Σ (b_i / √λ_i)² before clamping
 };
 
-ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eigen::VectorXd& w) {
+ShapeFit fit_model_unchecked(const ActiveShapeModel& m, const MatrixXdR& target,
+                            const Eigen::VectorXd& w) {
   const int l = m.num_landmarks();
   const int k = m.shape.num_components();
   const Eigen::VectorXd sd = m.shape.variances.cwiseMax(1e-18).cwiseSqrt();
@@ -63,6 +64,16 @@ ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eig
   fit.points = pose.apply(x);
   fit.b = fit.b.cwiseQuotient(sd);
   return fit;
+}
+
+/// The shape fit; a similarity fit that fails on the way (model points collapsed, values
+/// overflowed) is a numerical failure of the fit, facesketch::Error, not bad input.
+ShapeFit fit_model(const ActiveShapeModel& m, const MatrixXdR& target, const Eigen::VectorXd& w) {
+  try {
+    return fit_model_unchecked(m, target, w);
+  } catch (const std::invalid_argument& e) {
+    throw Error(std::string("LandmarkDetector: the shape fit failed (") + e.what() + ")");
+  }
 }
 
 double profile_cost(const ActiveShapeModel& m, int level, int i, const double* g) {

@@ -144,6 +144,12 @@ void validate_pca(const Pca& pca, Eigen::Index dim, const std::string& s,
   expect_finite(pca.mean.transpose(), s, "mean");
   expect_finite(pca.variances.transpose(), s, "variances");
   expect_finite(pca.components, s, "components");
+  for (Eigen::Index i = 0; i < pca.components.rows(); ++i) {  // orthonormal rows: |entries| <= 1
+    const double norm = pca.components.row(i).norm();
+    if (!(std::abs(norm - 1.0) <= 1e-6))
+      fail(s, "component " + std::to_string(i) + " has norm " + std::to_string(norm) +
+                  " (expected 1)");
+  }
   if (!std::isfinite(pca.total_variance) || pca.total_variance < 0)
     fail(s, "total_variance is " + std::to_string(pca.total_variance) + " (expected >= 0)");
   for (Eigen::Index i = 0; i < k; ++i)

@@ -9,6 +9,36 @@
 #include "facesketch/error.h"
 
 namespace facesketch {
+namespace {
+
+// The rows of a compressed column-major matrix (counting sort over the columns in ascending
+// order, so each row's entries come out in ascending column order); row i goes to row
+// perm[i] when perm is given, and column j is stored as column(j).
+template <class Rows, class Column>
+Rows rows_of(const Eigen::SparseMatrix<double>& a, const int* perm, Column column) {
+  Rows r;
+  const Eigen::Index rows = a.rows();
+  r.outer.assign(static_cast<size_t>(rows) + 1, 0);
+  const int* outer = a.outerIndexPtr();
+  const int* inner = a.innerIndexPtr();
+  const double* value = a.valuePtr();
+  const Eigen::Index nnz = a.nonZeros();
+  auto dest = [&](int i) { return perm ? perm[i] : i; };
+  for (Eigen::Index p = 0; p < nnz; ++p) ++r.outer[static_cast<size_t>(dest(inner[p])) + 1];
+  for (Eigen::Index i = 0; i < rows; ++i) r.outer[i + 1] += r.outer[i];
+  r.inner.resize(static_cast<size_t>(nnz));
+  r.value.resize(static_cast<size_t>(nnz));
+  std::vector<int> next(r.outer.begin(), r.outer.end() - 1);
+  for (Eigen::Index j = 0; j < a.outerSize(); ++j)
+    for (int p = outer[j]; p < outer[j + 1]; ++p) {
+      const int q = next[dest(inner[p])]++;
+      r.inner[q] = column(static_cast<int>(j));
+      r.value[q] = value[p];
+    }
+  return r;
+}
+
+}  // namespace
 
 DeformationGradientSolver::DeformationGradientSolver(const Eigen::Ref<const MatrixXdR>& rest,
                                                      const Eigen::Ref<const MatrixXiR>& triangles,
@@ -73,9 +103,9 @@ DeformationGradientSolver::DeformationGradientSolver(const Eigen::Ref<const Matr
 
   // The allocation-free solve path. T by rows: the row-major copy keeps each row's entries in
   // ascending vertex order, the order in which the column-major product T·x accumulates them.
+  op_.makeCompressed();
   op_t_m_.makeCompressed();
-  op_rows_ = op_;
-  op_rows_.makeCompressed();
+  op_rows_ = rows_of<Rows>(op_, nullptr, [](int v) { return v; });
   inv_d_ = ldlt_.vectorD().cwiseInverse();  // 1/d_i, as SimplicialLDLT::solve applies D⁻¹
   const auto& factor = ldlt_.matrixL().nestedExpression();
   const auto& perm = ldlt_.permutationP().indices();
@@ -84,19 +114,11 @@ DeformationGradientSolver::DeformationGradientSolver(const Eigen::Ref<const Matr
   for (Eigen::Index i = 0; direct_solve_ && i < factor.outerSize(); ++i)
     for (Eigen::SparseMatrix<double>::InnerIterator it(factor, i); it; ++it)
       if (it.index() <= i) direct_solve_ = false;  // unit L is stored strictly below the diagonal
-  // TᵀM by rows (each row's entries in ascending column order, the order in which the
-  // column-major product accumulates them), its rows in the factor's order: the right-hand side
-  // is gathered straight into P·rhs.
+  // TᵀM by rows in the factor's order: the right-hand side is gathered straight into P·rhs,
+  // column 3j + c read at 9j + c of the #F by 9 gradients.
   if (direct_solve_) {
-    Eigen::SparseMatrix<double> permuted = op_t_m_;
-    if (perm.size() != 0) permuted = ldlt_.permutationP() * op_t_m_;
-    rhs_rows_ = permuted;
-    rhs_rows_.makeCompressed();
-    rhs_offset_.resize(static_cast<size_t>(rhs_rows_.nonZeros()));
-    for (Eigen::Index p = 0; p < rhs_rows_.nonZeros(); ++p) {
-      const int col = rhs_rows_.innerIndexPtr()[p];
-      rhs_offset_[p] = 9 * (col / 3) + col % 3;
-    }
+    rhs_rows_ = rows_of<Rows>(op_t_m_, perm.size() ? perm.data() : nullptr,
+                              [](int col) { return 9 * (col / 3) + col % 3; });
     for (int v : constrained_) constraint_rows_.push_back(perm.size() ? perm(v) : v);
   }
   // The inverse permutation x[j] = z[P(j)] is applied in place along its cycles.
@@ -196,17 +218,15 @@ void DeformationGradientSolver::solve(const Eigen::Ref<const MatrixXdR>& g,
   // z = P·rhs, rhs = TᵀM·B + w·Sᵀtargets with B[3j + c, r] = A_j[r, c]: row P(v) gathers the
   // entries of TᵀM's row v in ascending column order, as the column-major product accumulates.
   {
-    const int* outer = rhs_rows_.outerIndexPtr();
-    const int* inner = rhs_rows_.innerIndexPtr();
-    const int* offset = rhs_offset_.data();
-    const double* value = rhs_rows_.valuePtr();
+    const int* outer = rhs_rows_.outer.data();
+    const int* offset = rhs_rows_.inner.data();
+    const double* value = rhs_rows_.value.data();
     const double* a = g.data();
     const Eigen::Index stride = g.outerStride();
     for (int i = 0; i < n; ++i) {
       double s0 = 0.0, s1 = 0.0, s2 = 0.0;
       for (int p = outer[i]; p < outer[i + 1]; ++p) {
-        const double* b =
-            stride == 9 ? a + offset[p] : a + (inner[p] / 3) * stride + inner[p] % 3;
+        const double* b = stride == 9 ? a + offset[p] : a + (offset[p] / 9) * stride + offset[p] % 9;
         const double w = value[p];
         s0 += w * b[0];
         s1 += w * b[3];
@@ -292,9 +312,9 @@ void DeformationGradientSolver::residual_rows(const Eigen::Ref<const MatrixXdR>&
                                              Kernel&& kernel) const {
   if (v.rows() != num_vertices_ || v.cols() != 3)
     throw std::invalid_argument("DeformationGradientSolver: vertices must be #V by 3");
-  const int* outer = op_rows_.outerIndexPtr();
-  const int* inner = op_rows_.innerIndexPtr();
-  const double* value = op_rows_.valuePtr();
+  const int* outer = op_rows_.outer.data();
+  const int* inner = op_rows_.inner.data();
+  const double* value = op_rows_.value.data();
   const Eigen::Index nf = area_.size();
   for (Eigen::Index j = 0; j < nf; ++j)
     for (int c = 0; c < 3; ++c) {

@@ -101,7 +101,8 @@ class ActiveShapeModelTrainer {
 
 /// Validates a detector from elsewhere: options in range, >= 10 training images, #L >= 3
 /// contour neighbours (#L by 2, indices 0..#L-1), the shape PCA (dimension 2·#L, 1..images-1
-/// components, finite), the mean pose (finite, scale within 1/1000 to 1000 canonical image
+/// orthonormal centred components, a centred unit-norm mean, total variance at most
+/// 4·images/(images-1), finite), the mean pose (finite, scale within 1/1000 to 1000 canonical image
 /// sizes, |translation| within 1000), the box aspect in (0.1, 10), ink hit rates in [0, 1], and per
 /// level the profile means (#L by 2k+1), inverse covariances (#L·(2k+1) by 2k+1) and 90th-
 /// percentile costs (#L, > 0), all finite. Throws facesketch::Error "section <section>: ...".

@@ -76,7 +76,8 @@ class LandmarkDetector {
                            const LandmarkDetectorOptions& options = {}) const;
 
   /// Fit the shape model alone to #L by 2 points (weighted by `weights`, empty = all 1): the
-  /// closest plausible shape, |b_i| ≤ 3√λ_i. Same frame as the points.
+  /// closest plausible shape, |b_i| ≤ 3√λ_i. Same frame as the points. Like detect(), throws
+  /// facesketch::Error if the fit fails numerically.
   MatrixXdR fit_shape(const Eigen::Ref<const MatrixXdR>& points,
                       const Eigen::VectorXd& weights = Eigen::VectorXd()) const;
 

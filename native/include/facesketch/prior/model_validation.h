@@ -39,8 +39,9 @@ void validate_pca_entries(const ArrayArchive& archive, const std::string& prefix
 // sections listed before it are valid (validate_statistical_model checks them in this order).
 
 /// A PCA: mean of `dim` values, components K by `dim` (0 by any when not `components_loaded`),
-/// K variances, K <= dim and K <= `max_components` (when >= 0), every value finite, variances
-/// and total variance >= 0 with the variances summing to at most the total.
+/// K variances, K <= dim and K <= `max_components` (when >= 0), every value finite, every
+/// component of unit norm, variances and total variance >= 0 with the variances summing to at
+/// most the total.
 void validate_pca(const Pca& pca, Eigen::Index dim, const std::string& section,
                   Eigen::Index max_components = -1, bool components_loaded = true);
 /// Section template: mean_vertices #V by 3 (#V >= 3) finite, triangles #F by 3 (#F >= 1) with

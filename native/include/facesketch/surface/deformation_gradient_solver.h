@@ -79,10 +79,15 @@ class DeformationGradientSolver {
   Eigen::SparseMatrix<double> op_t_m_;  // V × 3F, Tᵀ·M
   Eigen::VectorXd area_;
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-  // The allocation-free solve path, set up once by the constructor:
-  Eigen::SparseMatrix<double, Eigen::RowMajor> op_rows_;  // T by rows (the 3 weights of each row)
-  Eigen::SparseMatrix<double, Eigen::RowMajor> rhs_rows_;  // TᵀM by rows, in the factor's order
-  std::vector<int> rhs_offset_;    // per entry of rhs_rows_: its column 3j + c as 9j + c
+  // The allocation-free solve path, set up once by the constructor. Rows: a row-oriented copy
+  // of a column-major matrix, each row's entries in ascending column order (the order in which
+  // the column-major products accumulate them).
+  struct Rows {
+    std::vector<int> outer, inner;
+    std::vector<double> value;
+  };
+  Rows op_rows_;    // T by rows (the 3 weights of each gradient row)
+  Rows rhs_rows_;   // TᵀM by rows in the factor's order (row P(v)); inner: column 3j + c as 9j + c
   Eigen::VectorXd inv_d_;          // 1/D of the factorisation P N Pᵀ = L D Lᵀ
   std::vector<int> constraint_rows_;  // P(c) of each constrained vertex c
   std::vector<int> perm_cycles_;   // P's cycles of length > 1, each followed by -1
