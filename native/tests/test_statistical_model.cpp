@@ -13,45 +13,11 @@
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/surface/deformation_gradient_solver.h"
-#include "test_support.h"
+#include "test_models.h"
 
 using namespace facesketch;
 
 namespace {
-
-// 24 synthetic "subjects" on a grid mesh: smooth random bumps of a few modes.
-TrainingSet synthetic(int n = 24) {
-  MatrixXdR v;
-  MatrixXiR f;
-  test::grid_mesh(7, v, f);
-  TrainingSet t;
-  t.triangles = f;
-  t.uv = v.leftCols(2);
-  t.uv.rowwise() -= t.uv.colwise().minCoeff();
-  t.uv /= t.uv.maxCoeff();
-  const MatrixXdR c = test::random_matrix(n, 4, 42, 0.3);
-  t.vertices.resize(n, 3 * v.rows());
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < v.rows(); ++k) {
-      const double x = v(k, 0), y = v(k, 1);
-      t.vertices(i, 3 * k + 0) = x * (1 + 0.1 * c(i, 0));
-      t.vertices(i, 3 * k + 1) = y * (1 + 0.1 * c(i, 1));
-      t.vertices(i, 3 * k + 2) =
-          v(k, 2) + c(i, 2) * std::cos(0.4 * x) + c(i, 3) * std::sin(0.3 * y);
-    }
-  t.landmark_vertices = {0, 3, 6, 21, 24, 27, 42, 45, 48};
-  for (size_t l = 0; l < t.landmark_vertices.size(); ++l)
-    t.landmark_names.push_back("lm" + std::to_string(l));
-  t.regions = {{"left", {0, 3, 6}}, {"middle", {1, 4, 7}}, {"right", {2, 5, 8}}};
-  for (int i = 0; i < n; ++i) {
-    t.gender.push_back(i % 2);
-    t.ethnicity.push_back((i / 2) % 3);
-  }
-  t.age = Eigen::VectorXd::LinSpaced(n, 20, 70);
-  t.tones = test::random_matrix(n, 3, 43, 0.05);
-  t.tones.array() += 0.5;
-  return t;
-}
 
 std::string temp_path(const std::string& name) {
   return (std::filesystem::temp_directory_path() / ("facesketch_test_" + name)).string();
@@ -60,7 +26,7 @@ std::string temp_path(const std::string& name) {
 }  // namespace
 
 TEST(StatisticalModel, LandmarkPcaKeepsEnoughVarianceAndReconstructsSubjects) {
-  const TrainingSet t = synthetic();
+  const TrainingSet t = test::synthetic_training_set();
   BuildOptions o;
   o.min_group_size = 4;
   const StatisticalModel m = build_statistical_model(t, o);
@@ -87,7 +53,7 @@ TEST(StatisticalModel, LandmarkPcaKeepsEnoughVarianceAndReconstructsSubjects) {
 }
 
 TEST(StatisticalModel, DeformationPcaOfTheMeanFaceSubjectsRecoversThem) {
-  const TrainingSet t = synthetic();
+  const TrainingSet t = test::synthetic_training_set();
   BuildOptions o;
   o.deformation_variance = 1.0;
   const StatisticalModel m = build_statistical_model(t, o);
@@ -119,7 +85,7 @@ TEST(StatisticalModel, DeformationPcaOfTheMeanFaceSubjectsRecoversThem) {
 }
 
 TEST(StatisticalModel, FileRoundTripsExactly) {
-  const TrainingSet t = synthetic();
+  const TrainingSet t = test::synthetic_training_set();
   StatisticalModel m = build_statistical_model(t);
   m.metadata_json = "{\"seed\": 1}";
   const std::string path = temp_path("roundtrip.fsm");
@@ -141,7 +107,7 @@ TEST(StatisticalModel, FileRoundTripsExactly) {
 }
 
 TEST(StatisticalModel, RejectsTruncatedCorruptedAndOtherVersionFiles) {
-  const StatisticalModel m = build_statistical_model(synthetic());
+  const StatisticalModel m = build_statistical_model(test::synthetic_training_set());
   const std::string path = temp_path("corrupt.fsm");
   save_statistical_model(m, path);
   std::vector<char> bytes;
@@ -179,13 +145,13 @@ TEST(StatisticalModel, RejectsTruncatedCorruptedAndOtherVersionFiles) {
 }
 
 TEST(StatisticalModel, RejectsInconsistentTrainingSets) {
-  TrainingSet t = synthetic();
+  TrainingSet t = test::synthetic_training_set();
   t.gender[3] = 2;
   EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
-  t = synthetic();
+  t = test::synthetic_training_set();
   t.landmark_vertices[0] = 1000;
   EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
-  t = synthetic();
+  t = test::synthetic_training_set();
   t.tones.conservativeResize(3, 3);
   EXPECT_THROW(build_statistical_model(t), std::invalid_argument);
 }
@@ -196,7 +162,7 @@ TEST(StatisticalModel, RejectsInconsistentTrainingSets) {
 TEST(StatisticalModel, SectionsDecodeOnlyWhatIsAsked) {
   BuildOptions o;
   o.min_group_size = 3;  // 24 subjects in 6 groups of 4: every group gets its own α_DG
-  const StatisticalModel m = build_statistical_model(synthetic(), o);
+  const StatisticalModel m = build_statistical_model(test::synthetic_training_set(), o);
   const std::string path = temp_path("sections.fsm");
   save_statistical_model(m, path);
   const StatisticalModel full = load_statistical_model(path);
