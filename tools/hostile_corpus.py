@@ -45,13 +45,11 @@ def run_case(args, out_dir: Path | None, expect: str, timeout: float = 60.0) -> 
                          stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, cwd=str(REPO))
     try:
         out, err = p.communicate(timeout=timeout)
-        _, status, ru = os.wait4(p.pid, 0) if p.returncode is None else (0, 0, None)
     except subprocess.TimeoutExpired:
         p.kill()
         out, err = p.communicate()
         return {"args": [str(a) for a in args], "result": "hang", "seconds": timeout}
     rc = p.returncode
-    # os.wait4 after communicate() cannot see the child any more; use RUSAGE_CHILDREN deltas.
     return {"args": [str(a) for a in args], "rc": rc, "stderr": err.decode(errors="replace"),
             "wall_s": round(time.perf_counter() - t0, 3), "expect": expect, "out_dir": out_dir}
 
@@ -376,14 +374,6 @@ class Archive:
             for piece in _entry_pieces(e):
                 h = _fnv(h, piece)
         return b"".join(_header_pieces(self.version, self.kind, len(entries)) + body) + struct.pack("<Q", h)
-
-
-def write_archive(version, kind, entries) -> bytes:
-    h = 1469598103934665603
-    pieces = _header_pieces(version, kind, len(entries)) + [p for e in entries for p in _entry_pieces(e)]
-    for piece in pieces:
-        h = _fnv(h, piece)
-    return b"".join(pieces) + struct.pack("<Q", h)
 
 
 def model_cases(tmp: Path, model_dir: Path, quick: bool):

@@ -169,54 +169,50 @@ def cold_import(repeat: int = 15, python: str | None = None) -> dict:
     already imported, as in Blender): median / min / max CPU ms of the import itself, and the
     whole process against ``python -c "import numpy"``."""
     import os
-    import resource
-    import subprocess
     import sys
 
     python = python or sys.executable
     env = dict(os.environ)
-
-    def whole(code: str) -> tuple[float, str]:
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        r = subprocess.run([python, "-c", code], capture_output=True, text=True, env=env)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if r.returncode != 0:
-            raise RuntimeError(f"{python}: {r.stderr.strip()[-300:]}")
-        cpu = (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime) * 1000.0
-        return cpu, r.stdout
-
     imp, proc, base = [], [], []
     for _ in range(repeat):
-        cpu, out = whole(_IMPORT_PROBE)
-        imp.append(float(out.strip().splitlines()[-1]))
-        proc.append(cpu)
-        base.append(whole("import numpy")[0])
-
-    def stats(v):
-        return {"median": round(statistics.median(v), 2), "min": round(min(v), 2),
-                "max": round(max(v), 2)}
+        out: list[str] = []
+        proc.append(_run_measured([python, "-c", _IMPORT_PROBE], env, out)[0])
+        imp.append(float(out[0].strip().splitlines()[-1]))
+        base.append(_run_measured([python, "-c", "import numpy"], env)[0])
+    stats = lambda v: _stats(v, 2)  # noqa: E731
 
     return {"import_core_cpu_ms": stats(imp), "process_cpu_ms": stats(proc),
             "baseline_python_numpy_cpu_ms": stats(base), "runs": repeat, "python": python}
 
 
-def _run_measured(cmd: list[str], env: dict) -> tuple[float, float, float]:
-    """(CPU ms, wall ms, peak RSS MiB) of one whole child process (os.wait4's own rusage)."""
+def _run_measured(cmd: list[str], env: dict, output: list | None = None) -> tuple[float, float, float]:
+    """(CPU ms, wall ms, peak RSS MiB) of one whole child process (os.wait4's own rusage); its
+    standard output is appended to ``output`` when given."""
     import os
     import subprocess
 
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE if output is not None else subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, env=env)
+    # Read the pipes without reaping the child (communicate() would), so wait4 gets its rusage.
+    out = p.stdout.read() if output is not None else None
     err = p.stderr.read()
     _, status, ru = os.wait4(p.pid, 0)
     p.returncode = os.waitstatus_to_exitcode(status)
     wall = (time.perf_counter() - t0) * 1000.0
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}: {err.decode(errors='replace')[-300:]}")
+    if output is not None:
+        output.append(out.decode(errors="replace"))
     return (ru.ru_utime + ru.ru_stime) * 1000.0, wall, ru.ru_maxrss / 1024.0
 
 
-def cold(repeat: int = 7, batch_size: int = 100, model: str | None = None) -> dict:
+def _stats(values, digits: int = 1) -> dict:
+    return {"median": round(statistics.median(values), digits), "min": round(min(values), digits),
+            "max": round(max(values), digits)}
+
+
+def cold(repeat: int = 7, batch_size: int = 500, model: str | None = None) -> dict:
     """Cold whole-process costs of the command line (the cold-start issue's goals): CPU, wall
     and peak memory medians (min, max) of reconstruct (1024² texture), reconstruct --no-texture
     and detect on the bundled example, beside ``python -c pass``; and the batch throughput per
@@ -254,12 +250,8 @@ def cold(repeat: int = 7, batch_size: int = 100, model: str | None = None) -> di
             _run_measured(cmd, env)  # warm the page cache and the .pyc files
             rows = [_run_measured(cmd, env) for _ in range(repeat)]
 
-            def st(k):
-                v = [r[k] for r in rows]
-                return {"median": round(statistics.median(v), 1), "min": round(min(v), 1),
-                        "max": round(max(v), 1)}
-
-            out["cases"][name] = {"cpu_ms": st(0), "wall_ms": st(1), "peak_mib": st(2)}
+            out["cases"][name] = {k: _stats([r[i] for r in rows])
+                                  for i, k in enumerate(("cpu_ms", "wall_ms", "peak_mib"))}
         base = out["cases"]["python -c pass"]["cpu_ms"]["median"]
         for c in out["cases"].values():
             c["cpu_ratio_to_python"] = round(c["cpu_ms"]["median"] / max(base, 1e-9), 1)
