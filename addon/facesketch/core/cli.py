@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from . import native as _native
-from .paths import data_dir, model_dir, model_file
+from .paths import data_dir, model_dir
 from . import images as _images
 
 

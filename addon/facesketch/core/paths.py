@@ -28,22 +28,6 @@ def data_dir(explicit: os.PathLike | str | None = None) -> Path:
     return REPO_DIR.parent / "shared" / "data"
 
 
-#: What to do when no model is found.
-MODEL_BUILD_HINT = "build it with `tools/facesketch build-model`"
-
-
-def model_file(model: os.PathLike | str | None = None) -> Path:
-    """The model file for a model directory or ``.fsm`` file (default: model_dir()).
-    Raises FileNotFoundError naming the path when there is none."""
-    d = model_dir(model)
-    if d.is_file() and d.suffix != ".fsm":
-        raise FileNotFoundError(f"{d}: not a model file (expected a model directory or a .fsm file)")
-    f = d / "model.fsm" if d.suffix != ".fsm" else d
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: model file not found; {MODEL_BUILD_HINT}")
-    return f
-
-
 def model_dir(explicit: os.PathLike | str | None = None) -> Path:
     """The built model: ``explicit``, else ``$FACESKETCH_MODEL``, else ``build/model``."""
     if explicit:
