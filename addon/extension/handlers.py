@@ -4,8 +4,10 @@
 it moves each one's partner (landmarks83.mirror_permutation) by the mirror image of its move
 (x negated), keeping the sketch's own asymmetry; with *live update* on it asks for a re-solve. A ``bpy.app.timers`` callback
 (``live_step``) throttles the re-solves (Throttle.interval) and re-synthesises the texture once
-the landmarks have been still for Throttle.settle seconds (the drag ended). In background mode
-timers do not fire: call ``live_step`` or ``live_resolve`` directly.
+the landmarks have been still for Throttle.settle seconds (the drag ended), in a background
+thread (``texture_job``: the UI is not blocked; the timer applies the result). In background
+mode timers do not fire: call ``live_step`` or ``live_resolve`` directly (the texture is then
+rebuilt at once).
 """
 
 import time
@@ -15,6 +17,7 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import operators as ops
+from . import head_objects, texture_job
 from facesketch.core import blender_logic as bl
 from facesketch.core import session as _session
 
@@ -89,57 +92,51 @@ def live_resolve(context=None, scene=None):
     if bpy.data.objects.get(bl.FACE_OBJECT) is None:
         return None
     sess = _session.get()
-    if not sess.is_loaded(ops.model_dir(context)):
+    ctx = _Ctx(context, scene)
+    rec = sess.loaded(ops.model_dir(ctx))  # one stat: this runs many times a second
+    if rec is None:
         # a reopened .blend (or a new session) with Live update on: the face was reconstructed
         # before, so load the model now rather than ignore the drag
-        with ops._Progress(_Ctx(context, scene)) as progress:
-            _status(context, "FaceSketch: loading the model for live update")
-            try:
-                ops.reconstructor(_Ctx(context, scene), progress)
-            finally:
-                _status(context, None)
-    rec = ops.reconstructor(_Ctx(context, scene))
-    ops.solve_face(_Ctx(context, scene), rec, with_texture=False)
+        with ops._Progress(ctx, "loading the model for live update") as progress:
+            rec = ops.reconstructor(ctx, progress)
+    face, solve = ops.solve_face(ctx, rec, with_texture=False)
+    head_ms = head_objects.live_update(rec, face, solve.vertices)  # None: no head
+    if head_ms is not None:
+        head_objects.TIMINGS.append(head_ms)
     sess.throttle.ran()
     ms = (time.perf_counter() - t0) * 1000.0
     sess.timings.append(ms)
     return ms
 
 
-def live_retexture(context=None, scene=None):
-    """Re-synthesise the face texture for the current landmarks (the drag ended)."""
+def refresh_head_keys(ctx) -> bool:
+    """The drag ended: the head's expression keys recomputed for its new shape (during the
+    drag they kept the last deltas, basis + delta). ~10 ms, once per drag."""
+    if bpy.data.objects.get("FaceSketch Head") is None:
+        return False
+    rec = _session.get().loaded(ops.model_dir(ctx))
+    if rec is None:
+        return False
+    try:
+        return head_objects.refresh_keys(rec)
+    except (OSError, ValueError) as exc:
+        print(f"FaceSketch: head shape keys: {exc}")
+        return False
+
+
+def live_retexture(context=None, scene=None, force=False):
+    """Rebuild the face texture (and the cartoon's, when it follows) for the current landmarks
+    now, waiting for it: what the timer does in the background once a drag ends. ``force``
+    rebuilds the human texture even when the search picks the same faces."""
     context = context or bpy.context
     scene = scene or context.scene
     sess = _session.get()
-    obj = bpy.data.objects.get(bl.FACE_OBJECT)
-    if obj is None or sess.last_solve is None or not sess.is_loaded(ops.model_dir(context)):
-        sess.throttle.textured()
-        return
-    ctx = _Ctx(context, scene)
-    rec = ops.reconstructor(ctx)
-    img, _r, synth = ops.synthesize_texture(ctx, rec, sess.last_solve.landmarks3d)
-    ops.image_from_array(bl.FACE_OBJECT + " Texture", img)
-    follow_cartoon(ctx, rec, img, synth)
     sess.throttle.textured()
-
-
-def follow_cartoon(ctx, rec, human_texture, synth):
-    """The cartoon made from the face follows it once the drag ends (surface and texture)."""
-    toon = bpy.data.objects.get(bl.CARTOON_OBJECT)
-    s = ctx.scene.facesketch
-    if toon is None or s.cartoon_object is None or not s.cartoon_follows:
-        return False
-    ops.build_cartoon(ctx, rec, None, human_texture, synth)
-    return True
-
-
-def _status(context, text):
-    wm = getattr(context, "workspace", None)
-    try:
-        if wm is not None:
-            wm.status_text_set(text)
-    except Exception:  # noqa: BLE001 - status text is cosmetic
-        pass
+    ctx = _Ctx(context, scene)
+    refresh_head_keys(ctx)
+    job = texture_job.start(ctx, scene, force=force)
+    texture_job.finish_now(ctx)
+    return job
 
 
 class _Ctx:
@@ -153,23 +150,31 @@ class _Ctx:
 
 
 def live_step():
-    """One timer tick: re-solve if due, re-texture if settled. Returns the next delay."""
+    """One timer tick: advance a running texture rebuild, re-solve if due, start the texture
+    rebuild once the drag has ended. Returns the next delay (None: stop)."""
     sess = _session.get()
     scene = bpy.data.scenes.get(_TIMER_SCENE["name"] or "") or bpy.context.scene
+    ctx = _Ctx(bpy.context, scene)
     try:
+        idle = texture_job.poll(ctx)
         if not scene.facesketch.live_update:
             sess.throttle.pending = False
-            return None
+            return None if idle else texture_job.POLL_INTERVAL
         if sess.throttle.due():
             live_resolve(bpy.context, scene)
-        elif sess.throttle.settled():
-            live_retexture(bpy.context, scene)
+        elif idle and sess.throttle.settled():
+            sess.throttle.textured()
+            refresh_head_keys(ctx)
+            texture_job.start(ctx, scene)  # in a thread; without timers: done at once
     except Exception as exc:  # noqa: BLE001 - a timer must never raise
         print(f"FaceSketch: live update: {exc}")
         sess.throttle.pending = False
         sess.throttle.textured()
-        return None
-    return sess.throttle.next_delay()
+        return None if sess.job is None else texture_job.POLL_INTERVAL
+    delay = sess.throttle.next_delay()
+    if sess.job is not None:
+        delay = texture_job.POLL_INTERVAL if delay is None else min(delay, texture_job.POLL_INTERVAL)
+    return delay
 
 
 def _live_timer():
@@ -182,6 +187,18 @@ def on_reset(*_args):
     sess = _session.get()
     sess.tracker.reset()
     sess.throttle.pending = False
+    try:
+        ops.discard_texture_job()  # it was for landmarks that undo or the load replaced
+    except Exception:  # noqa: BLE001
+        pass
+    # the images are the undone (or loaded) ones now: the cached texture no longer says what
+    # they hold
+    sess.face_texture = sess.face_texture_key = None
+    head_objects.forget()  # the head's cached deltas and part sources may be the undone ones
+    try:  # an undo step taken mid-drag holds keys not rewritten yet: recompute them
+        refresh_head_keys(_Ctx(bpy.context, bpy.context.scene))
+    except Exception:  # noqa: BLE001
+        pass
     try:
         scene = bpy.context.scene
         empties = ops.landmark_empties(scene, required=False)
@@ -201,7 +218,7 @@ def rearm_step():
             return None
         ctx = _Ctx(bpy.context, scene)
         if not _session.get().is_loaded(ops.model_dir(ctx)):
-            with ops._Progress(ctx) as progress:
+            with ops._Progress(ctx, "loading the model for live update") as progress:
                 ops.reconstructor(ctx, progress)
     except Exception as exc:  # noqa: BLE001 - a timer must never raise
         print(f"FaceSketch: live update after loading: {exc}")
@@ -223,8 +240,22 @@ def on_load_post(*args):
         print(f"FaceSketch: load_post: {exc}")
 
 
+@persistent
+def on_save_pre(*_args):
+    """A texture rebuild still running (or not yet packed) goes into the saved .blend."""
+    try:
+        texture_job.finish_now()
+    except Exception as exc:  # noqa: BLE001
+        print(f"FaceSketch: save: {exc}")
+    try:  # a drag not settled yet: the head's unused keys are written before the save
+        if head_objects._KEYS.get("stale"):
+            refresh_head_keys(_Ctx(bpy.context, bpy.context.scene))
+    except Exception as exc:  # noqa: BLE001
+        print(f"FaceSketch: save: {exc}")
+
+
 _HANDLERS = (("depsgraph_update_post", on_depsgraph_update), ("undo_post", on_reset),
-             ("redo_post", on_reset), ("load_post", on_load_post))
+             ("redo_post", on_reset), ("load_post", on_load_post), ("save_pre", on_save_pre))
 
 
 def register():
@@ -242,3 +273,7 @@ def unregister():
     for t in (_live_timer, _rearm_timer):
         if bpy.app.timers.is_registered(t):
             bpy.app.timers.unregister(t)
+    try:
+        ops.discard_texture_job()
+    except Exception:  # noqa: BLE001
+        pass

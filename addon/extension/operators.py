@@ -16,7 +16,7 @@ import numpy as np
 from bpy.props import BoolProperty, IntProperty, StringProperty
 from mathutils import Matrix, Quaternion
 
-from . import preferences
+from . import feedback, preferences
 from facesketch.core import blender_logic as bl
 from facesketch.core import session as _session
 
@@ -29,9 +29,22 @@ class FaceSketchError(Exception):
 
 
 # ---------------------------------------------------------------- settings and model
+class ModelPathError(ValueError):
+    """The model preference cannot be resolved (a ``//`` path in an unsaved .blend)."""
+
+
 def model_dir(context=None) -> Path:
+    """The model bundle folder: the preference (``//`` is the .blend file's folder, as
+    everywhere in Blender: bpy.path.abspath), else the bundled one."""
     p = preferences.get(context)
-    return bl.resolve_model_dir(p.model_path if p else "", EXTENSION_DIR)
+    pref = (p.model_path if p else "").strip()
+    if pref.startswith("//"):
+        if not bpy.data.filepath:
+            raise ModelPathError(f"the model path {pref} is relative to the .blend file, which is "
+                                 "not saved yet: save the .blend, or give an absolute path in the "
+                                 "add-on preferences")
+        pref = os.path.normpath(bpy.path.abspath(pref))
+    return bl.resolve_model_dir(pref, EXTENSION_DIR)
 
 
 def texture_size(context=None) -> int:
@@ -39,32 +52,8 @@ def texture_size(context=None) -> int:
     return int(p.texture_size) if p else 1024
 
 
-class _Progress:
-    """wm.progress_begin/update/end (a no-op without a window manager)."""
-
-    def __init__(self, context):
-        self.wm = getattr(context, "window_manager", None)
-        self.on = False
-
-    def __enter__(self):
-        if self.wm is not None:
-            try:
-                self.wm.progress_begin(0, 100)
-                self.on = True
-            except Exception:  # noqa: BLE001 - progress is cosmetic
-                self.on = False
-        return self
-
-    def __call__(self, fraction, text=""):
-        if self.on:
-            self.wm.progress_update(int(100 * fraction))
-        if text:
-            print(f"FaceSketch: {text}")
-
-    def __exit__(self, *exc):
-        if self.on:
-            self.wm.progress_end()
-        return False
+#: Progress and status text for a step that blocks (feedback.Progress).
+_Progress = feedback.Progress
 
 
 def reconstructor(context, progress=None):
@@ -72,8 +61,11 @@ def reconstructor(context, progress=None):
     sess = _session.get()
     try:
         rec = sess.reconstructor(model_dir(context), progress)
-    except (OSError, ValueError, RuntimeError) as exc:  # missing, incomplete or corrupt bundle
+    except ModelPathError as exc:
         raise FaceSketchError(str(exc)) from None
+    except (OSError, ValueError, RuntimeError) as exc:  # missing, incomplete or corrupt bundle
+        msg = str(exc)
+        raise FaceSketchError(msg if "reinstall" in msg else bl.model_message(msg)) from None
     fill_swatches(context.scene, rec)
     return rec
 
@@ -337,14 +329,19 @@ def set_landmarks_px(scene, sketch, empties, px, placed=None) -> None:
     sess.tracker.remember(empties_local(empties))
 
 
-def scene_landmark_file(scene, where="<scene landmarks>"):
+def scene_landmarks(scene):
+    """(sketch, plane, empties, local positions, placed flags), read from the scene once."""
     sketch = sketch_object(scene)
     empties = landmark_empties(scene)
-    plane = sketch_plane(sketch)
-    px = plane.local_to_pixels(empties_local(empties))
+    return sketch, sketch_plane(sketch), empties, empties_local(empties), placed_flags(empties)
+
+
+def scene_landmark_file(scene, where="<scene landmarks>", landmarks=None):
+    _sketch, plane, _empties, local, placed = landmarks or scene_landmarks(scene)
+    px = plane.local_to_pixels(local)
     cam = json.loads(scene.facesketch.camera_json) if scene.facesketch.camera_json else None
     try:
-        return bl.landmark_file_from_points(px, placed_flags(empties), plane.width, plane.height,
+        return bl.landmark_file_from_points(px, placed, plane.width, plane.height,
                                             cam, None, where)
     except ValueError as exc:
         raise FaceSketchError(str(exc)) from None
@@ -423,20 +420,46 @@ def mesh_triangles(mesh) -> list:
     return [tuple(p.vertices) for p in mesh.polygons]
 
 
-def image_from_array(name, img):
+def image_from_array(name, img, pack=True):
     """A packed image datablock holding ``img`` (H x W x 3, top row first, sRGB 0..1)."""
     h, w = img.shape[:2]
+    return image_from_pixels(name, w, h, bl.image_to_blender_pixels(img), pack)
+
+
+def image_from_pixels(name, w, h, flat, pack=True, in_place=False):
+    """The image ``name`` (made or reused, w x h) holding ``flat`` (Image.pixels order, RGBA).
+    ``pack=False`` leaves packing to the caller (``pack_image``): packing encodes a PNG, the
+    slow part (~65 ms at 1024²). An image packed before (its source is then FILE) is made anew,
+    so undo brings back the old one, unless ``in_place`` (live update, not an undo step)."""
     im = bpy.data.images.get(name)
-    if im is not None and (tuple(im.size) != (w, h) or im.source != 'GENERATED'):
+    reusable = ('GENERATED', 'FILE') if in_place else ('GENERATED',)
+    if im is not None and (tuple(im.size) != (w, h) or im.source not in reusable or
+                           (im.source == 'FILE' and im.packed_file is None)):
         bpy.data.images.remove(im)
         im = None
     if im is None:
         im = bpy.data.images.new(name, w, h, alpha=False)
-    im.colorspace_settings.name = 'sRGB'
-    im.pixels.foreach_set(bl.image_to_blender_pixels(img))
+    if im.colorspace_settings.name != 'sRGB':
+        im.colorspace_settings.name = 'sRGB'
+    im.pixels.foreach_set(flat)
     im.update()
-    im.pack()
+    if pack:
+        im.pack()
     return im
+
+
+def pack_image(name, data=None) -> bool:
+    """Pack the named image into the .blend (so it is saved with it): ``data``, the image's
+    pixels as a PNG file's bytes, is copied in (fast); without it Blender encodes the pixels.
+    False if the image is gone."""
+    im = bpy.data.images.get(name)
+    if im is None:
+        return False
+    if data is not None:
+        im.pack(data=data, data_len=len(data))
+    else:
+        im.pack()
+    return True
 
 
 def image_to_array(im, rgb=True) -> np.ndarray:
@@ -531,49 +554,77 @@ def place_object(obj, sketch, placement) -> None:
     obj.matrix_world = sketch.matrix_world @ Matrix(placement.matrix().tolist())
 
 
-def face_placement(scene, rec, vertices_mm, lf=None):
-    sketch = sketch_object(scene)
-    empties = landmark_empties(scene)
-    plane = sketch_plane(sketch)
-    local = empties_local(empties)
-    placed = placed_flags(empties)
+def face_placement(scene, rec, vertices_mm, landmarks=None):
+    _sketch, plane, _empties, local, placed = landmarks or scene_landmarks(scene)
     try:
         return bl.place_face(vertices_mm, rec.landmark_vertices, local[:, :2], placed, plane)
     except ValueError as exc:
         raise FaceSketchError(str(exc)) from None
 
 
+def discard_texture_job() -> None:
+    """Drop the background texture rebuild (its result would overwrite newer textures): the
+    operators that make textures themselves call this first, and so do undo and file load."""
+    sess = _session.get()
+    job = sess.job
+    if job is None:
+        return
+    sess.job = None
+    job.wait()
+    if job.feedback:
+        feedback.end()
+
+
 def synthesize_texture(context, rec, lm3, progress=None):
+    """The human texture for ``lm3``: (H x W x 3, report, synthesizer, texture_key). The face's
+    current texture is reused when the region search chooses the same subjects."""
     s = settings_of(context.scene)
-    if progress:
-        progress(0.6, "synthesising the texture")
+    discard_texture_job()  # one thread per synthesizer
+    sess = _session.get()
     synth = rec.texture_synthesizer(texture_size(context))
+    key = _session.texture_key(synth.size, synth.search(lm3, s.gender, s.ethnicity, s.skin_tone))
+    if key == sess.face_texture_key and sess.face_texture is not None:
+        return sess.face_texture, {"reused": True}, synth, key
+    if progress:
+        progress(0.6, "synthesising the skin texture")
     img, report = synth.synthesize(lm3, s.gender, s.ethnicity, s.skin_tone)
     if progress:
-        progress(0.95, "texture done")
-    return img, report, synth
+        progress(0.9, "skin texture done")
+    return img, report, synth, _session.texture_key(synth.size, report["regions"])
 
 
 def solve_face(context, rec, with_texture=True, progress=None):
     """Scene landmarks -> FaceSketch Face (created or updated). Returns the object and solve."""
     scene = context.scene
-    lf = scene_landmark_file(scene)
+    landmarks = scene_landmarks(scene)
+    lf = scene_landmark_file(scene, landmarks=landmarks)
     settings = settings_of(scene)
+    sess = _session.get()
     try:
         settings.validate()
-        solve = _session.get().solve(rec, lf, settings)
+        solve = sess.solve(rec, lf, settings)
     except ValueError as exc:
         raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
-    placement = face_placement(scene, rec, solve.vertices)
+    placement = face_placement(scene, rec, solve.vertices, landmarks)
     image = None
     if with_texture:
-        img, _report, _synth = synthesize_texture(context, rec, solve.landmarks3d, progress)
-        image = image_from_array(bl.FACE_OBJECT + " Texture", img)
+        img, _report, _synth, key = synthesize_texture(context, rec, solve.landmarks3d, progress)
+        name = bl.FACE_OBJECT + " Texture"
+        image = bpy.data.images.get(name)
+        if image is None or key != sess.face_texture_key or image.is_dirty or \
+                tuple(image.size) != img.shape[1::-1]:
+            image = image_from_array(name, img)
+        sess.face_texture, sess.face_texture_key = img, key
     obj = face_object(scene, bl.FACE_OBJECT, bl.FACE_OBJECT, solve.vertices, rec, image,
                       bl.FACE_OBJECT)
-    place_object(obj, sketch_object(scene), placement)
+    place_object(obj, landmarks[0], placement)
     obj["facesketch_fit_rms_mm"] = placement.rms_local * 1000.0
     return obj, solve
+
+
+#: Mesh layouts (vertex and face counts, a hash of the loops' vertex indices) that passed
+#: check_topology: the live path checks the cartoon face on every drag end.
+_TOPOLOGY_OK: set = set()
 
 
 def cs_face_from_object(rec, obj):
@@ -583,13 +634,22 @@ def cs_face_from_object(rec, obj):
     if obj is None:
         raise FaceSketchError("no cartoon face chosen: pick one in Cartoon > Cartoon face, or "
                               "import one (Import / Import OBJ / New)")
-    if obj.type != 'MESH':
-        raise FaceSketchError(f"CS-face '{obj.name}' is not a mesh")
+    why = cartoon_face_problem(obj)
+    if why:
+        raise FaceSketchError(f"the cartoon face {why}")
     me = obj.data
-    try:
-        bl.check_topology(len(me.vertices), mesh_triangles(me), rec.triangles, f"CS-face '{obj.name}'")
-    except ValueError as exc:
-        raise FaceSketchError(str(exc)) from None
+    loops = np.empty(len(me.loops), np.int32)
+    me.loops.foreach_get("vertex_index", loops)
+    seen = (len(me.vertices), len(me.polygons), hash(loops.tobytes()))
+    if seen not in _TOPOLOGY_OK:  # the full check takes ~30 ms: once per mesh layout
+        try:
+            bl.check_topology(len(me.vertices), mesh_triangles(me), rec.triangles,
+                              f"CS-face '{obj.name}'")
+        except ValueError as exc:
+            raise FaceSketchError(str(exc)) from None
+        if len(_TOPOLOGY_OK) > 16:
+            _TOPOLOGY_OK.clear()
+        _TOPOLOGY_OK.add(seen)
     im = material_image(obj)
     if im is None:
         raise FaceSketchError(f"CS-face '{obj.name}' has no image texture in its material")
@@ -612,6 +672,15 @@ def add_cs_face_object(context, name, vertices_mm, rec, texture_img, where_x=-0.
     return obj
 
 
+def cartoon_face_problem(obj) -> str | None:
+    """Why ``obj`` cannot be the cartoon face (not a mesh, not on the template topology; counts
+    only, cheap enough for a poll), or None."""
+    nv, nt = _session.get().template_size()
+    is_mesh = obj.type == 'MESH'
+    return bl.template_mesh_problem(obj.name, obj.type, len(obj.data.vertices) if is_mesh else 0,
+                                    len(obj.data.polygons) if is_mesh else 0, nv, nt)
+
+
 # ---------------------------------------------------------------- poll: greyed out, and why
 def missing_step(context, needs=("sketch",)) -> str | None:
     """Why an operator cannot run yet (shown in its tooltip), or None. Cheap: runs on redraw."""
@@ -622,8 +691,13 @@ def missing_step(context, needs=("sketch",)) -> str | None:
         return "Import a sketch first (1. Sketch)"
     if "landmarks" in needs and landmark_empties(scene, required=False) is None:
         return "Place, load or detect the 83 landmarks first (2. Landmarks)"
-    if "cartoon" in needs and scene.facesketch.cartoon_object is None:
-        return "Choose a cartoon face first (Cartoon face: Import or New)"
+    if "cartoon" in needs:
+        cs = scene.facesketch.cartoon_object
+        if cs is None:
+            return "Choose a cartoon face first (Cartoon face: Import or New)"
+        why = cartoon_face_problem(cs)
+        if why:
+            return f"The cartoon face {why}"
     if "face" in needs and not any(bpy.data.objects.get(n) is not None
                                    for n in (bl.FACE_OBJECT, bl.CARTOON_OBJECT)):
         return "Reconstruct the face first (4. Reconstruct)"
@@ -673,12 +747,22 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
     bl_idname = "facesketch.import_sketch"
     bl_label = "Import Sketch"
     filter_glob: StringProperty(default="*" + ";*".join(bl.IMAGE_EXTENSIONS), options={'HIDDEN'})
+    keep_landmarks: BoolProperty(
+        name="Keep landmarks", default=False,
+        description="When the scene has landmarks of another sketch, keep them as they are "
+                    "(off: they start again from the average face on the new sketch)")
 
     def run(self, context):
+        scene = context.scene
+        old = sketch_object(scene, required=False)
+        old_image = old.data if old is not None else None
+        had_landmarks = landmark_empties(scene, required=False) is not None
         try:
             obj = load_sketch(context, self.filepath)
         except ValueError as exc:
             raise FaceSketchError(str(exc)) from None
+        if had_landmarks and obj.data != old_image:
+            self.report({'WARNING'}, self._previous_landmarks(context, obj))
         hidden = []
         for o in enclosing_objects(context.scene, obj):
             o.hide_set(True)
@@ -693,6 +777,44 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
         s.detection_confidence = -1.0
         self.report({'INFO'}, f"sketch {obj.data.size[0]}x{obj.data.size[1]} imported")
 
+    def _previous_landmarks(self, context, sketch) -> str:
+        """The scene's landmarks belong to the previous sketch: keep them (Keep landmarks) or
+        start them again from the average face. Returns what happened, for the report."""
+        face = " (the face is still the previous one: Reconstruct again)" if \
+            bpy.data.objects.get(bl.FACE_OBJECT) is not None else ""
+        if self.keep_landmarks:
+            return ("new sketch: the 83 landmarks of the previous sketch were kept (Keep "
+                    f"landmarks): check them on the new drawing{face}")
+        scene = context.scene
+        try:
+            place_mean_landmarks(context, scene, sketch)
+        except FaceSketchError as exc:  # no model: the old landmarks cannot be re-placed
+            coll = landmark_collection(scene)
+            for o in [o for o in coll.objects if "fs_index" in o]:
+                bpy.data.objects.remove(o)
+            return (f"new sketch: the landmarks of the previous sketch were removed ({exc}); "
+                    "place or detect them again")
+        return ("new sketch: the 83 landmarks of the previous sketch were reset to the average "
+                "face: Detect Landmarks or drag them into place (import with Keep landmarks to "
+                f"keep them){face}")
+
+
+def place_mean_landmarks(context, scene, sketch):
+    """The 83 landmark empties (made if needed) at the group's mean face, fitted to the image;
+    clears what belonged to previous landmarks (camera, file, confidence)."""
+    plane = sketch_plane(sketch)
+    with _Progress(context, "loading the model") as progress:
+        rec = reconstructor(context, progress)
+    mean = rec.landmark_prior_mean(settings_of(scene)).reshape(83, 3)
+    px = bl.initial_landmarks_px(mean, plane.width, plane.height)
+    empties = ensure_empties(scene, sketch)
+    set_landmarks_px(scene, sketch, empties, px, placed=[True] * 83)
+    s = scene.facesketch
+    s.camera_json = ""
+    s.landmark_source = ""
+    s.detection_confidence = -1.0  # no longer the detected landmarks
+    return empties
+
 
 class FACESKETCH_OT_place_landmarks(_Base, bpy.types.Operator):
     """Put the 83 landmarks on the sketch where an average face has them, to drag into place"""
@@ -702,17 +824,7 @@ class FACESKETCH_OT_place_landmarks(_Base, bpy.types.Operator):
 
     def run(self, context):
         scene = context.scene
-        sketch = sketch_object(scene)
-        plane = sketch_plane(sketch)
-        with _Progress(context) as progress:
-            rec = reconstructor(context, progress)
-        mean = rec.landmark_prior_mean(settings_of(scene)).reshape(83, 3)
-        px = bl.initial_landmarks_px(mean, plane.width, plane.height)
-        empties = ensure_empties(scene, sketch)
-        set_landmarks_px(scene, sketch, empties, px, placed=[True] * 83)
-        scene.facesketch.camera_json = ""
-        scene.facesketch.landmark_source = ""
-        scene.facesketch.detection_confidence = -1.0  # no longer the detected landmarks
+        place_mean_landmarks(context, scene, sketch_object(scene))
         self.report({'INFO'}, "83 landmarks placed from the mean face")
 
 
@@ -744,7 +856,7 @@ class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
         px = np.array(lf.points)
         if not lf.observed.all():
             # Unplaced landmarks: the mean face fitted to the placed ones.
-            with _Progress(context) as progress:
+            with _Progress(context, "loading the model") as progress:
                 rec = reconstructor(context, progress)
             mean = rec.landmark_prior_mean(settings_of(scene)).reshape(83, 3)
             init = bl.initial_landmarks_px(mean, plane.width, plane.height)
@@ -830,15 +942,26 @@ class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
         if self.from_landmarks:
             lf = scene_landmark_file(scene)
             init, placed = lf.points, lf.observed
-        with _Progress(context) as progress:
+        moved = ""
+        with _Progress(context, "detecting the landmarks") as progress:
             rec = reconstructor(context, progress)
             progress(0.6, "detecting the landmarks")
             # the pixels Blender shows (packed or not, whatever the file on disk holds now)
             pixels = image_to_array(image, rgb=False)
+            name = bpy.path.basename(image.filepath) or image.name
             try:
                 det = _session.get().detector(rec)
-                doc = det.detect_pixels(pixels, bpy.path.basename(image.filepath) or image.name,
-                                        init, placed)
+                if init is not None:
+                    # Refine: the search snaps landmarks that are near the drawn face; far ones
+                    # (Place Landmarks' average face) are first moved onto the face in the ink
+                    ink = det.detect_pixels(pixels, name)
+                    start = bl.refine_start(init, placed, ink["points"],
+                                            ink["detection"]["low_confidence"])
+                    if start.moved_px:
+                        moved = (f" (they were {start.distance_px:.0f} px from the drawn face: "
+                                 "moved onto it first)")
+                    init = start.points
+                doc = det.detect_pixels(pixels, name, init, placed)
             except RuntimeError as exc:  # no detector in the model
                 raise FaceSketchError(str(exc)) from None
         pts = bl.detection_to_plane_pixels(doc, plane.width, plane.height)
@@ -847,11 +970,12 @@ class FACESKETCH_OT_detect_landmarks(_Base, bpy.types.Operator):
         d = doc["detection"]
         scene.facesketch.detection_confidence = float(d["confidence"])
         scene.facesketch.landmark_source = ""
+        what = "refined" + moved if self.from_landmarks else "detected"
         if d["low_confidence"]:
-            self.report({'WARNING'}, f"landmarks detected with low confidence "
+            self.report({'WARNING'}, f"landmarks {what} with low confidence "
                         f"({d['confidence']:.2f}): check and move them before reconstructing")
         else:
-            self.report({'INFO'}, f"83 landmarks detected (confidence {d['confidence']:.2f}, "
+            self.report({'INFO'}, f"83 landmarks {what} (confidence {d['confidence']:.2f}, "
                         f"{d['timings_ms']['total']:.0f} ms): adjust them if needed")
 
 
@@ -885,7 +1009,7 @@ class FACESKETCH_OT_load_model(_Base, bpy.types.Operator):
     bl_options = {'REGISTER'}
 
     def run(self, context):
-        with _Progress(context) as progress:
+        with _Progress(context, "loading the model") as progress:
             rec = reconstructor(context, progress)
         self.report({'INFO'}, f"model loaded from {rec.model_file} ({rec.load_ms:.0f} ms)")
 
@@ -894,10 +1018,12 @@ class FACESKETCH_OT_set_skin_tone(_Base, bpy.types.Operator):
     """Use this skin-tone base"""
     bl_idname = "facesketch.set_skin_tone"
     bl_label = "Skin Tone"
-    index: IntProperty(min=0, max=9)
+    # no min/max: Blender would clamp a wrong number silently; run() refuses it
+    index: IntProperty(name="Skin tone", default=0,
+                       description=f"The tone's number, 0..{bl.SKIN_TONES - 1}")
 
     def run(self, context):
-        context.scene.facesketch.skin_tone = self.index
+        context.scene.facesketch.skin_tone = bl.check_skin_tone(self.index)  # ValueError: reported
 
 
 class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
@@ -910,14 +1036,32 @@ class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
         scene = context.scene
         sketch_object(scene)
         landmark_empties(scene)
-        with _Progress(context) as progress:
+        want_head = scene.facesketch.output == 'HEAD'
+        with _Progress(context, "reconstructing the face") as progress:
             rec = reconstructor(context, progress)
+            if want_head:
+                from . import head_objects
+
+                head_objects.head_core(rec)  # a bundle without head assets: ERROR, unchanged
             obj, solve = solve_face(context, rec, with_texture=True, progress=progress)
+            head = None
+            if want_head:
+                progress(0.95, "building the head")
+                head, out = head_objects.build(context, rec, obj)
+            elif bpy.data.objects.get("FaceSketch Head") is not None:
+                from . import head_objects
+
+                head_objects.show_face(obj)  # the head stays; the face is shown again
         sess = _session.get()
         sess.throttle.textured()
         t = solve.timings_ms
-        self.report({'INFO'}, f"{obj.name}: {len(obj.data.vertices)} vertices "
-                              f"({t['landmarks3d']:.1f} + {t['surface']:.1f} ms)")
+        msg = (f"{obj.name}: {len(obj.data.vertices)} vertices "
+               f"({t['landmarks3d']:.1f} + {t['surface']:.1f} ms)")
+        if head is not None:
+            n = len(head.data.shape_keys.key_blocks) - 1 if head.data.shape_keys else 0
+            msg += (f"; {head.name}: {len(head.data.vertices)} vertices, {n} shape keys, "
+                    f"{len(head.children)} parts (the face is hidden under it)")
+        self.report({'INFO'}, msg)
 
 
 class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
@@ -926,7 +1070,7 @@ class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
     bl_label = "New CS-Face"
 
     def run(self, context):
-        with _Progress(context) as progress:
+        with _Progress(context, "loading the model") as progress:
             rec = reconstructor(context, progress)
         from facesketch.core import images
 
@@ -945,7 +1089,7 @@ class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
         from facesketch.core import cartoon
 
         path = Path(bpy.path.abspath(self.filepath))
-        with _Progress(context) as progress:
+        with _Progress(context, "loading the model") as progress:
             rec = reconstructor(context, progress)
         cs = cartoon.load_cs_face(path, rec.triangles, rec.fs)  # ValueError naming the problem
         name = f"CS-Face {path.parent.name}" if path.stem == "face" else f"CS-Face {path.stem}"
@@ -977,48 +1121,72 @@ class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
         s = scene.facesketch
         sketch_object(scene)
         landmark_empties(scene)
-        with _Progress(context) as progress:
+        with _Progress(context, "building the cartoon") as progress:
             rec = reconstructor(context, progress)
             obj = build_cartoon(context, rec, progress)
         self.report({'INFO'}, f"{obj.name} built ({bl.cli_word(s.cartoon_mode)}, weight "
                               f"{s.cartoon_weight:.2f})")
 
 
-def build_cartoon(context, rec, progress=None, human_texture=None, synth=None):
-    """FaceSketch Cartoon (created or updated) from the scene's landmarks and cartoon face. With
-    ``human_texture`` (and its synthesizer) the human texture is not synthesised again (live
-    update, after a drag)."""
+def build_cartoon(context, rec, progress=None):
+    """FaceSketch Cartoon (created or updated) from the scene's landmarks and cartoon face: its
+    surface (cartoon_surface) and its texture (the human texture's detail on the cartoon's)."""
+    s = context.scene.facesketch
+    obj, cs, human = cartoon_surface(context, rec)
+    human_texture, _rep, synth, _key = synthesize_texture(context, rec, human.landmarks3d,
+                                                          progress)
+    if progress:
+        progress(0.92, "cartoon texture")
+    tex = synth.cartoon_texture(human_texture, cs.texture, float(s.cartoon_weight),
+                                bl.cli_word(s.cartoon_color))
+    set_cartoon_texture(context.scene, rec, image_from_array(bl.CARTOON_OBJECT + " Texture", tex))
+    return obj
+
+
+def cartoon_surface(context, rec, human=None):
+    """FaceSketch Cartoon's surface and placement from the scene's landmarks and cartoon face
+    (the object is created if needed; its texture is left as it is). Returns (object, CsFace,
+    the human solve). ``human``: the face's solve of these landmarks, if there is one (live
+    update). The session's last solve stays the face's."""
     scene = context.scene
     s = scene.facesketch
     cs = cs_face_from_object(rec, s.cartoon_object)
-    lf = scene_landmark_file(scene)
+    landmarks = scene_landmarks(scene)
+    lf = scene_landmark_file(scene, landmarks=landmarks)
     settings = settings_of(scene)
     mode, weight = bl.cli_word(s.cartoon_mode), float(s.cartoon_weight)
     sess = _session.get()
     keep = sess.last_solve
     try:
-        human = sess.solve(rec, lf, settings)
+        if human is None:
+            human = sess.solve(rec, lf, settings)
         toon = sess.solve(rec, lf, settings, cartoon=(cs, mode, weight))
     except ValueError as exc:
         raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
     finally:
-        if keep is not None and human_texture is not None:
+        if keep is not None:
             sess.last_solve = keep
-    if human_texture is None or synth is None:
-        human_texture, _rep, synth = synthesize_texture(context, rec, human.landmarks3d, progress)
-    if progress:
-        progress(0.97, "cartoon texture")
-    tex = synth.cartoon_texture(human_texture, cs.texture, weight, bl.cli_word(s.cartoon_color))
-    image = image_from_array(bl.CARTOON_OBJECT + " Texture", tex)
     obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, toon.vertices, rec,
-                      image, bl.CARTOON_OBJECT)
-    hp = face_placement(scene, rec, human.vertices)
-    cp = face_placement(scene, rec, toon.vertices)
+                      None, bl.CARTOON_OBJECT)
+    hp = face_placement(scene, rec, human.vertices, landmarks)
+    cp = face_placement(scene, rec, toon.vertices, landmarks)
     cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(human.vertices, hp)
                     + hp.translation[0] - cp.translation[0])
-    place_object(obj, sketch_object(scene), cp)
+    place_object(obj, landmarks[0], cp)
     obj["facesketch_cartoon_of"] = bl.FACE_OBJECT
-    return obj
+    return obj, cs, human
+
+
+def set_cartoon_texture(scene, rec, image) -> None:
+    """Give FaceSketch Cartoon its material with ``image``."""
+    obj = bpy.data.objects.get(bl.CARTOON_OBJECT)
+    if obj is None or obj.type != 'MESH':
+        return
+    mat = textured_material(bl.CARTOON_OBJECT, image)
+    if not obj.data.materials:
+        obj.data.materials.append(mat)
+    elif obj.data.materials[0] != mat:
+        obj.data.materials[0] = mat
 
 
 #: The exporters behind Export (glTF and FBX are add-ons a user can disable).
@@ -1036,8 +1204,14 @@ def exporter_available(fmt) -> bool:
 
 
 def export_objects(scene):
-    """What Export writes: the face, then its cartoon (whichever exist)."""
-    return [o for o in (bpy.data.objects.get(bl.FACE_OBJECT), bpy.data.objects.get(bl.CARTOON_OBJECT))
+    """What Export writes: the face, then its cartoon (whichever exist); with Output: Head and
+    a head built, the head and its parts instead of the face."""
+    first = [bpy.data.objects.get(bl.FACE_OBJECT)]
+    if scene.facesketch.output == 'HEAD':
+        from . import head_objects
+
+        first = head_objects.head_objects(scene) or first
+    return [o for o in first + [bpy.data.objects.get(bl.CARTOON_OBJECT)]
             if o is not None and o.type == 'MESH' and o.name in scene.objects]
 
 
@@ -1047,6 +1221,9 @@ def export_layout(objects) -> list:
     out = []
     x = 0.0
     for k, o in enumerate(objects):
+        if o.parent is not None and o.parent in objects:  # a head part: where its head is
+            out.append(out[objects.index(o.parent)].copy())
+            continue
         if k:
             w = max(o.dimensions.x / max(o.matrix_world.to_scale().x, 1e-9), 0.05)
             x += bl.CARTOON_GAP * w
@@ -1085,6 +1262,7 @@ class FACESKETCH_OT_export_face(_FileOp, bpy.types.Operator):
         if not objs:
             raise FaceSketchError("nothing to export: reconstruct the face first")
         vl = context.view_layer
+        extra = []
         saved = [(o, o.matrix_world.copy(), o.hide_get(), o.hide_viewport) for o in objs]
         selected = [o for o in vl.objects if o.select_get()]
         active = vl.objects.active
@@ -1108,6 +1286,8 @@ class FACESKETCH_OT_export_face(_FileOp, bpy.types.Operator):
                        apply_scale_options='FBX_SCALE_ALL', path_mode='COPY', embed_textures=True)
             else:
                 r = op(filepath=str(path), export_selected_objects=True, apply_modifiers=True)
+                if 'FINISHED' in r:
+                    extra = obj_textures(path, objs)
         except RuntimeError as exc:
             raise FaceSketchError(f"{path}: the exporter failed: {exc}") from None
         finally:
@@ -1120,7 +1300,54 @@ class FACESKETCH_OT_export_face(_FileOp, bpy.types.Operator):
             vl.objects.active = active
         if 'FINISHED' not in r:
             raise FaceSketchError(f"{path}: the exporter did not finish ({r})")
-        self.report({'INFO'}, f"{', '.join(o.name for o in objs)} exported to {path}")
+        also = f" (with {', '.join(extra)} beside it)" if extra else ""
+        self.report({'INFO'}, f"{', '.join(o.name for o in objs)} exported to {path}{also}")
+
+
+def obj_textures(obj_path: Path, objects) -> list:
+    """Blender's OBJ exporter writes no texture for a packed (generated) image: write each
+    object's texture as a PNG beside the OBJ (``<stem>_texture.png``, the cartoon's
+    ``<stem>_cartoon_texture.png``) and point its material in the MTL at it (map_Kd, with Kd
+    white so viewers that multiply do not darken it). Returns the files' names."""
+    from facesketch.core import images
+
+    mtl = obj_path.with_suffix(".mtl")
+    if not mtl.is_file():
+        return []
+    maps = {}
+    written = []
+    for o in objects:
+        im = material_image(o)
+        mat = o.data.materials[0] if o.data.materials else None
+        if im is None or mat is None:
+            continue
+        part = "" if o.name == bl.FACE_OBJECT else "_" + bpy.path.clean_name(
+            o.name.replace("FaceSketch ", "")).lower()
+        png = obj_path.with_name(f"{obj_path.stem}{part}_texture.png")
+        images.write_image(image_to_array(im), png)
+        written.append(png.name)
+        for name in {mat.name, mat.name.replace(" ", "_"), bpy.path.clean_name(mat.name)}:
+            maps[name] = png.name
+    lines, out, current = mtl.read_text(encoding="utf-8").splitlines(), [], None
+
+    def close():
+        if current in maps:
+            out.append(f"map_Kd {maps[current]}")
+
+    for line in lines:
+        word = line.split(maxsplit=1)
+        key = word[0] if word else ""
+        if key == "newmtl":
+            close()
+            current = word[1].strip() if len(word) > 1 else ""
+        elif current in maps and key == "map_Kd":
+            continue
+        elif current in maps and key == "Kd":
+            line = "Kd 1.000000 1.000000 1.000000"
+        out.append(line)
+    close()
+    mtl.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return written
 
 
 CLASSES = (FACESKETCH_OT_import_sketch, FACESKETCH_OT_place_landmarks,

@@ -108,6 +108,15 @@ class FACESKETCH_PT_reconstruct(_Panel, bpy.types.Panel):
         col.prop(s, "method", text="")
         col.label(text="Sketch drawn as:")
         col.prop(s, "projection", text="")
+        col = layout.column(align=True)
+        col.label(text="Output:")
+        col.row(align=True).prop(s, "output", expand=True)
+        if s.output == 'HEAD':
+            col = layout.column(align=True)
+            col.label(text="Iris:")
+            col.prop(s, "iris", text="")
+            col.label(text="Eyebrows:")
+            col.prop(s, "eyebrows", text="")
         row = layout.row(align=True)
         row.prop(s, "live_update", icon='PLAY')
         if bpy.data.objects.get(bl.CARTOON_OBJECT) is not None:
@@ -148,7 +157,7 @@ class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
         from . import operators
 
         col = self.layout.column(align=True)
-        col.label(text="The face and its cartoon, life size:")
+        col.label(text="The face (or head) and cartoon:")
         for fmt, text in (("GLTF", "glTF 2.0 (.glb)"), ("FBX", "FBX (.fbx)"),
                           ("OBJ", "Wavefront (.obj)")):
             if operators.exporter_available(fmt):  # glTF and FBX are add-ons one can disable
@@ -160,11 +169,18 @@ def panel_live_status(context):
     from . import operators
 
     s = context.scene.facesketch
+    try:
+        loaded = _session.get().loaded(operators.model_dir(context)) is not None  # one stat
+    except ValueError:  # a model path that cannot be resolved: not loaded
+        loaded = False
     st = bl.live_status(bool(s.live_update), bpy.data.objects.get(bl.FACE_OBJECT) is not None,
-                        _session.get().is_loaded(operators.model_dir(context)),
-                        bpy.data.objects.get(bl.CARTOON_OBJECT) is not None,
+                        loaded, bpy.data.objects.get(bl.CARTOON_OBJECT) is not None,
                         bool(s.cartoon_follows))
-    return [st] if st else []
+    out = [st] if st else []
+    job = _session.get().job
+    if job is not None and job.feedback:
+        out.append((f"Updating the texture… {int(100 * job.fraction)}%", 'TIME'))
+    return out
 
 
 def _operator_exists(idname):

@@ -14,8 +14,8 @@ class FaceSketchPreferences(bpy.types.AddonPreferences):
 
     model_path: StringProperty(
         name="Model", subtype='DIR_PATH', default="",
-        description="Folder of another model bundle (bundle.json). Empty: the model bundled "
-                    "with the extension")
+        description="Folder of another model bundle (bundle.json); // at the start means the "
+                    "folder of the .blend file. Empty: the model bundled with the extension")
     texture_size: IntProperty(name="Texture size", min=64, max=4096, default=1024,
                               description="Width = height of the synthesised texture")
     default_method: EnumProperty(name="Default method", items=_items(bl.METHODS),
@@ -27,9 +27,8 @@ class FaceSketchPreferences(bpy.types.AddonPreferences):
 
         col = self.layout.column()
         col.prop(self, "model_path")
-        d = operators.model_dir(context)
         try:
-            b = bl.check_model_dir(d)
+            b = bl.check_model_dir(operators.model_dir(context))
             col.label(text=f"Using {b.root}", icon='CHECKMARK')
         except ValueError as exc:
             for line in _wrap(str(exc)):

@@ -4,6 +4,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
+from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
 
 _LABELS = {"meshik": ("MeshIK", "The best fit: bends a learned face shape to every landmark"),
@@ -41,8 +42,14 @@ def _bundled_items(self, context):
     return _BUNDLED_ITEMS
 
 
-def _is_mesh(self, obj):
-    return obj is not None and obj.type == 'MESH'
+def _is_cartoon_face(self, obj):
+    """Only meshes on FaceSketch's face topology can be picked as the cartoon face."""
+    from . import operators
+
+    try:
+        return obj is not None and operators.cartoon_face_problem(obj) is None
+    except Exception:  # noqa: BLE001 - a poll must never raise
+        return False
 
 
 def _landmark_size_changed(self, context):
@@ -107,7 +114,20 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
     sketch_opacity: FloatProperty(name="Sketch opacity", default=1.0, min=0.0, max=1.0,
                                   update=_overlay_changed, subtype='FACTOR',
                                   description="How opaque the sketch image is drawn")
-    cartoon_object: PointerProperty(name="Cartoon face", type=bpy.types.Object, poll=_is_mesh,
+    output: EnumProperty(
+        name="Output", default="FACE",
+        items=[("FACE", "Face", "The face only (FaceSketch Face)"),
+               ("HEAD", "Head", "A full head and neck around the face, with eyes, eyebrows, "
+                                "eyelashes, teeth, tongue and expression shape keys "
+                                "(FaceSketch Head)")],
+        description="What Reconstruct builds: the face, or a whole head with expressions")
+    iris: EnumProperty(name="Iris", items=bh.iris_items(), default="BROWN",
+                       description="The colour of the head's eyes")
+    eyebrows: EnumProperty(name="Eyebrows", items=bh.eyebrow_items(), default="001",
+                           description="The head's eyebrow style (MakeHuman 001, 006 or 010), "
+                                       "coloured from the skin tone")
+    cartoon_object: PointerProperty(name="Cartoon face", type=bpy.types.Object,
+                                    poll=_is_cartoon_face,
                                     description="The cartoon face to use: a mesh made from "
                                                 "FaceSketch's face (Import or New), with a "
                                                 "texture")

@@ -46,6 +46,7 @@ class Face:
         self.landmarks3d = out.landmarks3d    #: 83 by 3, mm
         self.texture = out.texture            #: S by S by 3 float32 0..1, or None
         self.report = out.report              #: settings, solver details, timings_ms
+        self.head = out.head                  #: head.HeadOutput (output="head") or None
 
     def write(self, out_dir: os.PathLike | str) -> Path:
         """Write the command line's output files into ``out_dir``; returns it."""
@@ -128,9 +129,13 @@ class FaceSketch:
                     skin_tone: int = 0, method: str = "meshik", projection: str | None = None,
                     texture_size: int | None = 1024, cartoon=None, cartoon_mode: str = "blend",
                     cartoon_weight: float = 0.5, cartoon_color: str = "hsv",
-                    image_size=None) -> Face:
+                    image_size=None, output: str = "face", iris: str = "brown",
+                    eyebrows: str = "001") -> Face:
         """Reconstruct a face. ``texture_size=None``: no texture. ``cartoon``: a CS-face OBJ
-        path (its texture beside it) to blend with (Eq. 5)."""
+        path (its texture beside it) to blend with (Eq. 5). ``output="head"``: also the full
+        head (``face.head``: a HeadOutput with ``head.vertices`` in hm08 order, ``parts``,
+        ``texture``, ``expression_names``/``expression_deltas``), ``iris`` and ``eyebrows``
+        as on the command line."""
         lf = read_landmarks(landmarks, image_size)
         settings = _reconstruct.Settings(gender=gender, ethnicity=ethnicity, skin_tone=skin_tone,
                                          method=method, projection=projection)
@@ -140,7 +145,8 @@ class FaceSketch:
 
             cs = _cartoon.load_cs_face(cartoon, self._rec.triangles, self._rec.fs)
             cart = _pipeline.Cartoon(cs, cartoon_mode, cartoon_weight, cartoon_color)
-        return Face(_pipeline.run(self._rec, _pipeline.Request(lf, settings, texture_size, cart)))
+        return Face(_pipeline.run(self._rec, _pipeline.Request(
+            lf, settings, texture_size, cart, output=output, iris=iris, eyebrows=eyebrows)))
 
     def reconstruct_batch(self, inputs, out_dir: os.PathLike | str, *, jobs: int = 1,
                           progress: bool = False, gender: str = "female",

@@ -62,6 +62,9 @@ class Job:
     settings: object
     texture_size: int | None = 1024
     cartoon: object = None  # a pipeline.Cartoon
+    output: str = "face"    # pipeline.Request's output, iris and eyebrows
+    iris: str = "brown"
+    eyebrows: str = "001"
     report_head: dict = field(default_factory=lambda: {"format": "facesketch.report", "version": 1})
 
 
@@ -77,15 +80,19 @@ def _one(args) -> dict:
     tmp = None
     try:
         lf = _lf.read(src)
-        request = _pipeline.Request(lf, _JOB.settings, _JOB.texture_size, _JOB.cartoon)
+        request = _pipeline.Request(lf, _JOB.settings, _JOB.texture_size, _JOB.cartoon,
+                                    output=_JOB.output, iris=_JOB.iris, eyebrows=_JOB.eyebrows)
         result = _pipeline.run(_REC, request)
         head = dict(_JOB.report_head, input=str(Path(src).resolve()), model_file=str(_REC.model_file))
         result.report["timings_ms"]["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
         tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{name}-", dir=out))
         for fname, data in _pipeline.files(result, head).items():
             target = tmp / fname
+            target.parent.mkdir(parents=True, exist_ok=True)  # parts/ of a head
             if isinstance(data, str):
                 target.write_text(data, encoding="utf-8")
+            elif isinstance(data, (bytes, bytearray)):
+                target.write_bytes(data)
             else:
                 data(target)
         os.chmod(tmp, 0o755)

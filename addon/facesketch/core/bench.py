@@ -70,6 +70,7 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     rows.append(("eigen-surfaces prepare (one group)",
                  _median_ms(lambda: rec.solver.prepare(fs.eigen_surfaces(rec.model.deformation_group(s.group))), 5)))
     rows.extend(_texture_rows(rec, lm3, s, repeat))
+    rows.extend(_head_rows(rec, lm3, s, repeat))
     rows.extend(_detect_rows(rec, repeat))
     if scaling:
         rows.extend(_scaling(rec, repeat))
@@ -127,6 +128,34 @@ def _texture_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
             rows.append((f"cartoon texture 1024^2 ({color})",
                          _median_ms(lambda color=color: synth.cartoon_texture(img, cs.texture, 0.5, color), 3)))
     return rows
+
+
+def _head_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
+    """The head output (issue 13): its geometry re-solve (the live-update share) and the whole
+    head step at 1024^2 (geometry, parts, head texture, expressions), warm. Skipped, with a
+    row saying so, when the bundle has no head assets."""
+    from . import head
+
+    try:
+        hm = head.head_model(rec)
+    except ValueError as exc:
+        print(f"bench: no head rows ({exc})")
+        return []
+    face = np.asarray(rec.surface(lm3, "meshik", settings))
+    synth = rec.texture_synthesizer(1024)
+    img, _ = synth.synthesize(lm3, settings.gender, settings.ethnicity, settings.skin_tone)
+    hm.solve(face)
+
+    def step():
+        head.make_head(rec, face, head.DEFAULT_IRIS, head.DEFAULT_EYEBROWS, face_texture=img,
+                       skin_rgb=np.asarray(rec.model.skin_tones.means)[settings.skin_tone])
+
+    t0 = time.perf_counter()
+    step()
+    first = (time.perf_counter() - t0) * 1000.0
+    return [("head: geometry re-solve (HeadModel.solve)", _median_ms(lambda: hm.solve(face), repeat)),
+            ("head: whole head step 1024^2, first call", first),
+            ("head: whole head step 1024^2 (warm)", _median_ms(step, max(3, repeat // 3)))]
 
 
 def _scaling(rec, repeat: int) -> list[tuple[str, float]]:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -471,6 +472,17 @@ MODEL_BUILD_HINT = ("reinstall the FaceSketch extension, or set the model path i
                     "preferences to a model bundle (`tools/facesketch build-model` makes one)")
 
 
+#: The remedies the bundle's own messages end with (the command line's words); the add-on says
+#: its own instead (MODEL_BUILD_HINT), so a message gives one remedy, once.
+_BUNDLE_REMEDY = re.compile(r"\s*[;,]\s*(?:reinstall or rebuild|rebuild or reinstall) the bundle\s*$")
+
+
+def model_message(message: str) -> str:
+    """A bundle error as the add-on reports it: the problem, then one remedy (MODEL_BUILD_HINT)."""
+    text = _BUNDLE_REMEDY.sub("", str(message).strip()).rstrip(" ;.")
+    return f"{text}; {MODEL_BUILD_HINT}"
+
+
 def check_model_dir(d):
     """The opened model bundle at ``d`` (a ModelBundle); BundleError (a ValueError) naming the
     file and saying how to get a good one."""
@@ -479,7 +491,74 @@ def check_model_dir(d):
     try:
         return _bundle.ModelBundle.open(d)
     except _bundle.BundleError as exc:
-        raise _bundle.BundleError(f"{exc}; {MODEL_BUILD_HINT}") from None
+        raise _bundle.BundleError(model_message(exc)) from None
+
+
+# ---- choices checked, not clamped
+#: The model's skin tones are numbered 0..SKIN_TONES - 1.
+SKIN_TONES = 10
+
+
+def check_skin_tone(index) -> int:
+    """A skin-tone number, or ValueError naming the value and the range (never clamped)."""
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or \
+            not 0 <= int(index) < SKIN_TONES:
+        raise ValueError(f"skin tone {index!r} does not exist: the tones are numbered "
+                         f"0..{SKIN_TONES - 1}")
+    return int(index)
+
+
+def template_mesh_problem(name: str, obj_type: str, n_vertices: int, n_polygons: int,
+                          template_vertices: int, template_triangles: int) -> str | None:
+    """Why an object cannot be a cartoon face (cheap: counts only; Make Cartoon checks the
+    triangles themselves), or None."""
+    if obj_type != 'MESH':
+        return (f"'{name}' is not a mesh: choose a cartoon face made from FaceSketch's face "
+                "(Cartoon > Import or New)")
+    if n_vertices != template_vertices or n_polygons != template_triangles:
+        return (f"'{name}' is not on the topology of FaceSketch's face (it has {n_vertices} "
+                f"vertices and {n_polygons} faces, FaceSketch's face {template_vertices} and "
+                f"{template_triangles}): choose one made with Cartoon > Import or New")
+    return None
+
+
+# ---- Refine: starting from the landmarks
+#: Refine starts from the landmarks as they are when their median distance to the face the
+#: detector finds in the ink is within this fraction of that face's size (its landmarks'
+#: larger extent); the search's capture range on the held-out sketches is about 5-6%.
+REFINE_CAPTURE = 0.05
+
+
+@dataclass
+class RefineStart:
+    points: np.ndarray        # 83 x 2 pixels to start the search from
+    moved_px: float           # median distance the landmarks were moved first (0: not moved)
+    distance_px: float        # median distance from the landmarks to the ink's face
+
+
+def refine_start(points, placed, ink_points, ink_low_confidence: bool) -> RefineStart:
+    """Where Refine starts. Landmarks close to the face found in the ink start as they are.
+    Far ones (e.g. Place Landmarks' average face, which is drawn at a fixed size in the middle)
+    are first scaled and moved as a whole onto the ink's face, keeping their shape; the search
+    then snaps them. Far landmarks and an unsure ink face: ValueError saying what to do."""
+    p = np.asarray(points, np.float64).reshape(-1, 2)
+    q = np.asarray(ink_points, np.float64).reshape(-1, 2)
+    use = np.asarray(placed, bool) & np.isfinite(p).all(axis=1)
+    if use.sum() < 3:
+        raise ValueError("Refine needs at least 3 placed landmarks: place or drag them first, or "
+                         "use Detect Landmarks")
+    size = float(np.max(q.max(axis=0) - q.min(axis=0)))
+    d = float(np.median(np.linalg.norm(p[use] - q[use], axis=1)))
+    if d <= REFINE_CAPTURE * size:
+        return RefineStart(p, 0.0, d)
+    if ink_low_confidence:
+        raise ValueError(f"the landmarks are {d:.0f} px from the face in the sketch, too far to "
+                         f"refine (at most {REFINE_CAPTURE * size:.0f} px), and the face is not "
+                         "clear enough to move them there: drag them roughly onto the drawing "
+                         "first, then Refine")
+    s, t, _ = fit_scale_translation_2d(p[use], q[use])
+    moved = s * p + t
+    return RefineStart(moved, float(np.median(np.linalg.norm(moved[use] - p[use], axis=1))), d)
 
 
 # ---- throttling

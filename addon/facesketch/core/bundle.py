@@ -11,7 +11,16 @@ This module owns the bundle's layout; nothing else builds its paths. A bundle is
 * ``mean_texture.png`` and ``textures/<subject>.png``: the mean and the training textures in the
   template's UV layout (PNG, read without an image library, decoded only when picked);
 * ``landmarks83.json``, ``template.json``: the project's landmark and template tables;
-* ``CREDITS.md``: where the data comes from and its licences (MakeHuman CC0, ICT-FaceKit MIT).
+* ``CREDITS.md``: where the data comes from and its licences (MakeHuman CC0, ICT-FaceKit MIT);
+* ``head/`` (format version 2; the ``--output head`` assets, listed under ``"head"`` in the
+  manifest and checked only when a head is asked for, so a bundle without them still makes
+  faces): ``head/head.npz`` (the head's topology, UVs and the precomputed linear map from a face
+  to the head, :mod:`.head`), ``head/parts/<proxy>.npz`` with its textures in
+  ``head/parts/<proxy>/`` (MakeHuman's eyes, eyebrows, eyelashes, teeth, tongue),
+  ``head/skins/<skin>/<file>.png`` (the MakeHuman skins in hm08's body UV layout) and
+  ``head/expressions.npz`` (:mod:`.expressions`' table on the head's vertices). Training
+  subject entries carry their skin (age brackets, variant) and tone, so the head skin is the
+  one the face texture's base came from.
 
 ``build-model`` writes it to ``<model dir>/bundle``; ``package-addon`` puts a copy inside the
 Blender extension, where the add-on finds it with no preference set.
@@ -29,7 +38,12 @@ import shutil
 from pathlib import Path
 
 FORMAT = "facesketch.bundle"
-VERSION = 1
+VERSION = 2
+#: Versions this FaceSketch reads: 1 (no head assets: faces only) and 2.
+READ_VERSIONS = (1, 2)
+HEAD_DIR = "head"
+HEAD_FILE = "head/head.npz"
+EXPRESSIONS_FILE = "head/expressions.npz"
 MANIFEST = "bundle.json"
 MODEL_FILE = "model.fsm"
 MEAN_TEXTURE = "mean_texture.png"
@@ -88,7 +102,7 @@ class ModelBundle:
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             raise BundleError(f"{manifest}: not a FaceSketch model bundle")
         version = doc.get("version")
-        if version != VERSION:
+        if version not in READ_VERSIONS or isinstance(version, bool):
             raise BundleError(f"{manifest}: bundle format version {version!r}, this FaceSketch "
                               f"reads version {VERSION}; rebuild or reinstall the bundle")
         files = doc.get("files")
@@ -104,6 +118,8 @@ class ModelBundle:
             if actual != size:
                 raise BundleError(f"{f}: {actual} bytes, the bundle lists {size} (truncated or "
                                   "replaced); reinstall or rebuild the bundle")
+        if not isinstance(doc.get("summary", {}), dict):
+            raise BundleError(f"{manifest}: malformed bundle manifest (summary)")
         for name in (MODEL_FILE, MEAN_TEXTURE) + TABLES:
             if name not in files:
                 raise BundleError(f"{manifest}: lists no {name}")
@@ -160,6 +176,54 @@ class ModelBundle:
                               f"subjects, {self.model_file.name} has {model.num_subjects}; "
                               "reinstall or rebuild the bundle")
 
+    @property
+    def manifest_path(self) -> Path:
+        return self.root / MANIFEST
+
+    def head_files(self) -> dict:
+        """The head assets (``--output head``), checked now: ``{"head": path, "expressions":
+        path, "parts": {proxy: npz path}, "textures": {"<proxy>/<png>": path},
+        "skins": {skin: [paths]}}``. A bundle without them, or with one missing or of the wrong
+        size, raises BundleError naming the file; faces never need them."""
+        if getattr(self, "_head_files", None) is not None:
+            return self._head_files
+        manifest = self.manifest_path
+        head = self.doc.get("head")
+        if head is None:
+            raise BundleError(f"{manifest}: this model bundle has no head assets (bundle format "
+                              f"version {self.doc.get('version')}); rebuild it with "
+                              "`tools/facesketch build-model --bundle-only` for --output head")
+        files = head.get("files") if isinstance(head, dict) else None
+        parts = head.get("parts") if isinstance(head, dict) else None
+        skins = head.get("skins") if isinstance(head, dict) else None
+        if not (isinstance(files, dict) and isinstance(parts, dict) and isinstance(skins, dict)
+                and all(isinstance(k, str) and isinstance(v, int) and v >= 0
+                        for k, v in files.items())
+                and all(isinstance(k, str) and isinstance(v, str) and v in files
+                        for k, v in parts.items())
+                and all(isinstance(k, str) and isinstance(v, list) and v
+                        and all(isinstance(x, str) and x in files for x in v)
+                        for k, v in skins.items())):
+            raise BundleError(f"{manifest}: malformed head section")
+        for name, size in files.items():
+            f = self._member(self.root, name, manifest)
+            if not f.is_file():
+                raise BundleError(f"{f}: missing from the model bundle (needed by --output head)")
+            if f.stat().st_size != size:
+                raise BundleError(f"{f}: {f.stat().st_size} bytes, the bundle lists {size} "
+                                  "(truncated or replaced); reinstall or rebuild the bundle")
+        for name in (HEAD_FILE, EXPRESSIONS_FILE):
+            if name not in files:
+                raise BundleError(f"{manifest}: the head section lists no {name}")
+        prefix = f"{HEAD_DIR}/parts/"
+        self._head_files = {
+            "head": self.root / HEAD_FILE, "expressions": self.root / EXPRESSIONS_FILE,
+            "parts": {k: self.root / v for k, v in parts.items()},
+            "textures": {n[len(prefix):]: self.root / n for n in files
+                         if n.startswith(prefix) and n.endswith(".png")},
+            "skins": {k: [self.root / x for x in v] for k, v in skins.items()}}
+        return self._head_files
+
     def __repr__(self) -> str:
         return f"ModelBundle({str(self.root)!r})"
 
@@ -197,10 +261,68 @@ def _summary(subjects: list[dict]) -> dict:
     }
 
 
+def _write_head(tmp: Path, data: Path | None, subjects: list[dict], progress=None) -> dict:
+    """The head assets (format version 2) into ``tmp/head``; returns the manifest's head
+    section. Skins: every non-"special suit" MakeHuman skin a subject can use."""
+    import numpy as np
+
+    from . import dataset as _dataset
+    from . import expressions as _expressions
+    from . import head as _head
+    from . import makehuman as _mh
+    from .paths import data_dir as _data_dir
+
+    data = Path(_data_dir(data))
+    assets = _head.build_assets(data, progress=progress)
+    hd = tmp / HEAD_DIR
+    (hd / "parts").mkdir(parents=True)
+    np.savez(hd / "head.npz", **assets["head"])
+    parts = {}
+    for name, p in assets["parts"].items():
+        arrays = {k: v for k, v in p.items() if isinstance(v, np.ndarray)}
+        arrays["format_version"] = np.array([_head.ASSET_VERSION], np.int64)
+        rel = f"{HEAD_DIR}/parts/{name}.npz"
+        np.savez(tmp / rel, **arrays)
+        parts[name] = rel
+    for rel, src in assets["textures"].items():
+        (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, tmp / rel)
+    skins: dict[str, list[str]] = {}
+    for s in subjects:
+        for bracket, _w in s["skin"]["brackets"]:
+            key = f"{bracket}_{s['skin']['ethnicity']}_{s['skin']['gender']}"
+            if key in skins:
+                continue
+            eth = next(k for k, v in _dataset.SKIN_RACE.items() if v == s["skin"]["ethnicity"])
+            paths = []
+            for variant in (1, 2):
+                src = _dataset.skin_image_path(data, bracket, eth, s["skin"]["gender"], variant)
+                rel = f"{HEAD_DIR}/skins/{key}/{src.name}"
+                if rel not in paths:
+                    (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(src, tmp / rel)
+                    paths.append(rel)
+            skins[key] = paths
+    t0 = __import__("time").perf_counter()
+    table = _expressions.build_expression_table(_mh.get_template(data), assets["head"]["hm08"],
+                                                data_dir=data)
+    _expressions.save_table(tmp / EXPRESSIONS_FILE, table)
+    if progress:
+        progress(f"  expressions: {len(table.names)} on {len(assets['head']['hm08'])} vertices, "
+                 f"{__import__('time').perf_counter() - t0:.1f} s")
+    files = {p.relative_to(tmp).as_posix(): p.stat().st_size
+             for p in sorted(hd.rglob("*")) if p.is_file()}
+    return {"version": _head.ASSET_VERSION, "files": files, "parts": parts, "skins": skins,
+            "info": assets["info"]}
+
+
 def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
-          out: os.PathLike | str | None = None) -> Path:
+          out: os.PathLike | str | None = None, data: os.PathLike | str | None = None,
+          head: bool = True, progress=None) -> Path:
     """Make the bundle of a built model directory (``model.fsm``, ``mean_texture.png``,
-    ``dataset/``) into ``out`` (default ``<model_dir>/bundle``), replacing it atomically."""
+    ``dataset/``) into ``out`` (default ``<model_dir>/bundle``), replacing it atomically.
+    ``head``: also build the head assets from the open data ``data`` (default
+    ``$FACESKETCH_DATA``, else ../shared/data)."""
     model_dir = Path(model_dir)
     project_data = Path(project_data)
     out = Path(out) if out else model_dir / SUBDIR
@@ -221,13 +343,21 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
         for s in train:
             rel = f"{TEXTURE_DIR}/{s['subject_id']}.png"
             shutil.copyfile(model_dir / "dataset" / s["texture"], tmp / rel)
-            entries.append({"subject_id": s["subject_id"], "gender": s["gender"],
-                            "ethnicity": s["ethnicity"], "texture": rel})
+            entry = {"subject_id": s["subject_id"], "gender": s["gender"],
+                     "ethnicity": s["ethnicity"], "texture": rel}
+            if "skin" in s and "tone" in s:
+                entry["skin"] = s["skin"]
+                entry["tone"] = s["tone"]
+            entries.append(entry)
+        head_doc = _write_head(tmp, data, train, progress) if head else None
         files = {p.relative_to(tmp).as_posix(): p.stat().st_size
-                 for p in sorted(tmp.rglob("*")) if p.is_file()}
+                 for p in sorted(tmp.rglob("*")) if p.is_file()
+                 and not p.relative_to(tmp).as_posix().startswith(HEAD_DIR + "/")}
         doc = {"format": FORMAT, "version": VERSION, "files": files, "subjects": entries,
                "summary": _summary(subjects),
                "texture_size": subjects_doc.get("settings", {}).get("texture_size")}
+        if head_doc is not None:
+            doc["head"] = head_doc
         (tmp / MANIFEST).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         if out.exists():

@@ -107,6 +107,19 @@ def cmd_build_model(args) -> int:
         settings.texture_size = args.texture_size
     out = model_dir(args.out)
     say = None if args.quiet else print
+    if args.bundle_only:
+        from . import bundle as _bundle
+        from .paths import project_data_dir
+
+        if not (out / "model.fsm").is_file() or not (out / "dataset" / "subjects.json").is_file():
+            raise CliError(f"{out}: no built model to make a bundle of (run build-model first)")
+        try:
+            _bundle.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
+        except FileNotFoundError as exc:
+            raise CliError(str(exc)) from exc
+        if not args.quiet:
+            _print_summary(model_summary(str(out)))
+        return 0
     try:
         dataset.build(data=data_dir(args.data), out=out, settings=settings, progress=say)
     except FileNotFoundError as exc:
@@ -116,7 +129,7 @@ def cmd_build_model(args) -> int:
     from . import bundle as _bundle
     from .paths import project_data_dir
 
-    _bundle.write(out, project_data_dir())
+    _bundle.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
     if not args.quiet:
         _print_summary(model_summary(str(out)))
     return 0
@@ -234,6 +247,12 @@ def _prepare(args):
                                     skin_tone=args.skin_tone, method=args.method,
                                     projection=args.projection)
     settings.validate()
+    from . import head as _head
+
+    try:
+        _head.validate_options(args.output, args.iris, args.eyebrows)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     if not 16 <= args.texture_size <= texture.MAX_SIZE:
         raise CliError(f"--texture-size must be 16..{texture.MAX_SIZE}, got {args.texture_size}")
     if args.cartoon_mode not in cartoon.MODES:
@@ -279,9 +298,13 @@ def cmd_reconstruct(args) -> int:
         landmarks=lf, settings=settings,
         texture_size=None if args.no_texture else args.texture_size,
         cartoon=pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
-        if cs is not None else None)
+        if cs is not None else None, output=args.output, iris=args.iris, eyebrows=args.eyebrows)
+    from . import bundle as _bundle
+
     try:
         result = pipeline.run(rec, request)
+    except _bundle.BundleError as exc:  # a missing or bad head asset: names the file
+        raise CliError(str(exc)) from None
     except ValueError as exc:
         raise CliError(f"{args.landmarks}: {exc}") from exc
     except RuntimeError as exc:  # the solver's Error: diverged, singular, ...
@@ -325,7 +348,8 @@ def cmd_reconstruct_batch(args) -> int:
     rec, cs = _load(args, settings)
     job = batch.Job(settings, None if args.no_texture else args.texture_size,
                     pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
-                    if cs is not None else None)
+                    if cs is not None else None, output=args.output, iris=args.iris,
+                    eyebrows=args.eyebrows)
     report = batch.run(rec, job, inputs, out, jobs=args.jobs, progress=not args.quiet)
     for r in report["items"]:
         if r["status"] == "failed":
@@ -428,6 +452,11 @@ def _reconstruct_options(r) -> None:
     r.add_argument("--cartoon-mode", default="blend", help="surface-only|blend (blend)")
     r.add_argument("--cartoon-weight", type=float, default=0.5, help="0 = human .. 1 = cartoon (0.5)")
     r.add_argument("--cartoon-color", default="hsv", help="rgb|hsv (hsv keeps the CS-face hue)")
+    r.add_argument("--output", default="face",
+                   help="face|head (head: also head.obj + texture, parts/, expressions.npz)")
+    r.add_argument("--iris", default="brown", help="head: iris texture (blue, bluegreen, brown, "
+                   "brownlight, deepblue, green, grey, ice, lightblue; brown)")
+    r.add_argument("--eyebrows", default="001", help="head: eyebrow style 001|006|010 (001)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -450,6 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the landmark detector (its training sketches need Blender)")
     b.add_argument("--blender", help="Blender executable (default $BLENDER, else blender on PATH)")
     b.add_argument("--jobs", type=int, default=2, help="parallel Blender renders (2)")
+    b.add_argument("--bundle-only", action="store_true",
+                   help="only remake the runtime bundle (with the head assets) of a built model")
     b.set_defaults(func=cmd_build_model)
     de = sub.add_parser("detect", help="find the 83 landmarks in a sketch image (ASM)")
     de.add_argument("sketch", help="the sketch image (PNG, JPEG, ...; dark lines on light paper)")

@@ -152,23 +152,34 @@ def load_ict(data_dir: os.PathLike | str | None = None):
         raise FileNotFoundError(f"{root}: ICT-FaceKit data not found")
     neutral = np.load(root / "neutral_vertices_f32.npy").astype(np.float64)
     deltas = np.load(root / "identity_deltas_f32.npy", mmap_mode="r")
+    tris = read_ict_triangles(root.parent, ICT_FACE_POLYGONS)
+    if tris.max() >= ICT_FACE_VERTICES:
+        raise ValueError("ICT face-area polygons reference vertices outside the face area")
+    doc = json.loads((root / "vertex_indices.json").read_text())
+    lm = np.asarray(doc["idx_to_landmark_verts"], np.int64)
+    return neutral, deltas, tris, lm
+
+
+def read_ict_triangles(data_dir: os.PathLike | str | None, n_polygons: int) -> np.ndarray:
+    """The first ``n_polygons`` polygons of ``generic_neutral_mesh.obj``, fan-triangulated
+    (ICT's parts are polygon ranges, README: 9230 = the face area, 11144 = + head and neck,
+    13226 = + mouth socket)."""
+    path = Path(_data_dir(data_dir)) / "ict_facekit" / "generic_neutral_mesh.obj"
     tris = []
     n_poly = 0
-    with open(root / "generic_neutral_mesh.obj", "r", encoding="utf-8") as fh:
+    with open(path, "r", encoding="utf-8") as fh:
         for line in fh:
             if line.startswith("f "):
                 idx = [int(tok.split("/")[0]) - 1 for tok in line.split()[1:]]
                 for j in range(1, len(idx) - 1):
                     tris.append((idx[0], idx[j], idx[j + 1]))
                 n_poly += 1
-                if n_poly == ICT_FACE_POLYGONS:
+                if n_poly == n_polygons:
                     break
-    tris = np.asarray(tris, np.int64)
-    if tris.max() >= ICT_FACE_VERTICES:
-        raise ValueError("ICT face-area polygons reference vertices outside the face area")
-    doc = json.loads((root / "vertex_indices.json").read_text())
-    lm = np.asarray(doc["idx_to_landmark_verts"], np.int64)
-    return neutral, deltas, tris, lm
+    if n_poly < n_polygons or not tris:
+        raise ValueError(f"{path}: {n_poly} polygons, ICT-FaceKit's mesh has more than "
+                         f"{n_polygons} (an incomplete copy of the open data?)")
+    return np.asarray(tris, np.int64)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -17,6 +17,10 @@ class _TooMany(Exception):
     pass
 
 
+#: Larger OBJ indices cannot refer to anything a file within MAX_OBJ_BYTES holds.
+_MAX_INDEX = 2**31 - 1
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".tmp-{path.name}")
     tmp.write_text(text, encoding="utf-8")
@@ -121,15 +125,21 @@ def read_obj(path: os.PathLike | str, max_vertices: int | None = None
                 continue
             try:
                 if parts[0] == "v":
+                    if len(parts) < 4:
+                        raise ValueError("a vertex needs x y z")
                     verts.append([float(x) for x in parts[1:4]])
                     if max_vertices is not None and len(verts) > max_vertices:
                         raise _TooMany()
                 elif parts[0] == "vt":
+                    if len(parts) < 3:
+                        raise ValueError("a texture coordinate needs u v")
                     uvs.append([float(x) for x in parts[1:3]])
                 elif parts[0] == "f":
                     ids = [p.split("/") for p in parts[1:]]
                     vi = [int(p[0]) for p in ids]
                     ti = [int(p[1]) if len(p) > 1 and p[1] else 0 for p in ids]
+                    if any(abs(i) > _MAX_INDEX for i in vi + ti):
+                        raise ValueError("index out of range")
                     vi = [i - 1 if i > 0 else len(verts) + i for i in vi]
                     ti = [i - 1 if i > 0 else (len(uvs) + i if i < 0 else -1) for i in ti]
                     for k in range(1, len(vi) - 1):

@@ -2,7 +2,8 @@
 
 ``run(rec, request)`` is the pipeline the command line and the scripting API (``facesketch.api``)
 share; ``files(result)`` turns its result into the output files of INTERFACE.md (face.obj,
-face.mtl, face_texture.png, landmarks3d.json, report.json).
+face.mtl, face_texture.png, landmarks3d.json, report.json; with ``output="head"`` also head.obj,
+head.mtl, head_texture.png, parts/*.obj|mtl|png and expressions.npz, see :mod:`.head`).
 """
 
 from __future__ import annotations
@@ -46,11 +47,15 @@ class Request:
     settings: _reconstruct.Settings = field(default_factory=_reconstruct.Settings)
     texture_size: int | None = 1024  # None: no texture
     cartoon: Cartoon | None = None
+    output: str = "face"            # "face" or "head" (INTERFACE.md --output)
+    iris: str = "brown"             # head: the eyes' iris texture (head.IRISES)
+    eyebrows: str = "001"           # head: the eyebrow style 001, 006 or 010
 
     def validate(self) -> None:
-        from . import texture
+        from . import head, texture
 
         self.settings.validate()
+        head.validate_options(self.output, self.iris, self.eyebrows)
         s = self.texture_size
         if s is not None and (isinstance(s, bool) or not isinstance(s, int)
                               or not 16 <= s <= texture.MAX_SIZE):
@@ -71,6 +76,7 @@ class Output:
     report: dict
     landmark_names: list[str]
     observed: np.ndarray       # 83 bools: placed landmarks
+    head: object = None        # head.HeadOutput with output="head", else None
 
 
 def run(rec, request: Request) -> Output:
@@ -103,11 +109,25 @@ def run(rec, request: Request) -> Output:
                                 "human_detail": round(1.0 - cart.weight, 4)}
         report["texture"] = tinfo
     timings["texture"] = round((time.perf_counter() - t) * 1000.0, 3)
+    report["output"] = request.output
+    head_out = None
+    if request.output == "head":
+        from . import head as _head
+
+        t = time.perf_counter()
+        sub = report["texture"]["regions"]["outline"]["subject"] if img is not None else None
+        tone = np.asarray(rec.model.skin_tones.means)[settings.skin_tone]
+        head_out = _head.make_head(rec, np.asarray(vertices), request.iris, request.eyebrows,
+                                   face_texture=img, texture_subject=sub,
+                                   cartoon_weight=cart.weight if cart is not None else None,
+                                   skin_rgb=tone, timings=timings)
+        timings["head"] = round((time.perf_counter() - t) * 1000.0, 3)
+        report["head"] = head_out.report
     report["timings_ms"] = timings
     return Output(vertices=np.asarray(vertices), triangles=rec.triangles, uv=rec.uv,
                   landmarks3d=result.landmarks3d, texture=img, report=report,
                   landmark_names=list(rec.model.landmark_names),
-                  observed=np.asarray(request.landmarks.observed))
+                  observed=np.asarray(request.landmarks.observed), head=head_out)
 
 
 def files(out: Output, report_head: dict | None = None) -> dict:
@@ -123,6 +143,10 @@ def files(out: Output, report_head: dict | None = None) -> dict:
         result["face.mtl"] = obj.mtl_text("face_texture.png")
     result["landmarks3d.json"] = _reconstruct.dumps(_reconstruct.landmarks3d_json(
         out.landmarks3d, out.landmark_names, out.observed))
+    if out.head is not None:
+        from . import head as _head
+
+        result.update(_head.head_files(out.head))
     report = dict(report_head or {})
     report.update(out.report)
     result["report.json"] = _reconstruct.dumps(report)

@@ -234,4 +234,15 @@ def landmarks3d_json(lm3: np.ndarray, names: list[str], observed: np.ndarray) ->
 
 
 def dumps(doc: dict) -> str:
-    return json.dumps(doc, indent=1) + "\n"
+    """JSON text with one object key per line and every list on one line: as readable as
+    ``indent=1`` for these documents, and encoded by json's C encoder (indent=1 uses the pure
+    Python one, about 3 ms per report)."""
+    return _dumps(doc, "") + "\n"
+
+
+def _dumps(value, pad: str) -> str:
+    if not isinstance(value, dict) or not value:
+        return json.dumps(value)
+    inner = pad + " "
+    items = [f"{inner}{json.dumps(str(k))}: {_dumps(v, inner)}" for k, v in value.items()]
+    return "{\n" + ",\n".join(items) + "\n" + pad + "}"

@@ -102,6 +102,9 @@ def write_dir(out: os.PathLike | str, files: dict, inputs=()) -> None:
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a directory")
     for name in files:
+        rel = Path(name)
+        if rel.is_absolute() or ".." in rel.parts or not rel.parts:
+            raise OutputError(f"{out / name}: output name leaves the output directory")
         target = out / name
         check_not_input(target, inputs)
         if target.is_dir():
@@ -117,6 +120,7 @@ def write_dir(out: os.PathLike | str, files: dict, inputs=()) -> None:
         for name, data in files.items():
             target = tmp / name
             try:
+                target.parent.mkdir(parents=True, exist_ok=True)  # parts/...
                 if isinstance(data, str):
                     target.write_text(data, encoding="utf-8")
                 elif isinstance(data, (bytes, bytearray)):
@@ -127,6 +131,7 @@ def write_dir(out: os.PathLike | str, files: dict, inputs=()) -> None:
                 raise OutputError(f"{out / name}: cannot write ({_why(exc)})") from None
         for name in files:
             try:
+                (out / name).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(tmp / name, out / name)
             except OSError as exc:
                 raise OutputError(f"{out / name}: cannot write ({_why(exc)})") from None

@@ -109,36 +109,38 @@ def _polygon_mask_full(hull_px: np.ndarray, width: int, height: int) -> np.ndarr
 
 def _hsv(rgb: np.ndarray) -> np.ndarray:
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-    mx, mn = rgb.max(-1), rgb.min(-1)
-    d = mx - mn
-    h = np.zeros_like(mx)
-    nz = d > 1e-12
-    rm = nz & (mx == r)
-    gm = nz & (mx == g) & ~rm
-    bm = nz & ~rm & ~gm
-    h[rm] = ((g - b)[rm] / d[rm]) % 6.0
-    h[gm] = (b - r)[gm] / d[gm] + 2.0
-    h[bm] = (r - g)[bm] / d[bm] + 4.0
+    mx = np.maximum(np.maximum(r, g), b)
+    d = mx - np.minimum(np.minimum(r, g), b)
+    grey = d <= 1e-12
+    dd = np.where(grey, 1.0, d)
+    h = np.where(mx == r, np.mod((g - b) / dd, 6.0),
+                 np.where(mx == g, (b - r) / dd + 2.0, (r - g) / dd + 4.0))
+    h[grey] = 0.0
     s = np.where(mx > 1e-12, d / np.maximum(mx, 1e-12), 0.0)
     return np.stack([h / 6.0, s, mx], -1)
 
 
 def rgb_to_hsv(rgb: np.ndarray) -> np.ndarray:
-    """H, S, V in 0..1 (H as a fraction of the colour circle)."""
-    return _hsv(np.asarray(rgb, np.float64))
+    """H, S, V in 0..1 (H as a fraction of the colour circle); float32 in, float32 out, else
+    float64."""
+    rgb = np.asarray(rgb)
+    return _hsv(rgb if rgb.dtype == np.float32 else rgb.astype(np.float64))
 
 
 def hsv_to_rgb(hsv: np.ndarray) -> np.ndarray:
+    """The inverse of rgb_to_hsv (S and V clipped to 0..1), in the input's float type."""
+    hsv = np.asarray(hsv)
+    if hsv.dtype != np.float32:
+        hsv = hsv.astype(np.float64)
     h, s, v = hsv[..., 0] * 6.0, np.clip(hsv[..., 1], 0, 1), np.clip(hsv[..., 2], 0, 1)
-    i = np.floor(h).astype(int) % 6
-    f = h - np.floor(h)
+    fl = np.floor(h)
+    i = fl.astype(np.int8) % 6
+    f = h - fl
     p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
-    table = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)]
-    out = np.zeros(hsv.shape[:-1] + (3,))
-    for k, (r, g, b) in enumerate(table):
-        m = i == k
-        out[m] = np.stack([r[m], g[m], b[m]], -1)
-    return out
+    sextant = [i == k for k in range(6)]
+    return np.stack([np.select(sextant, [v, q, p, p, t, v]),
+                     np.select(sextant, [t, v, v, q, p, p]),
+                     np.select(sextant, [p, p, t, v, v, q])], -1)
 
 
 @dataclass
@@ -318,7 +320,10 @@ class TextureSynthesizer:
         if color == "rgb":
             out = self._transfer(cs, (k * (human - mean)).astype(np.float32))
             return np.clip(out, 0.0, 1.0).astype(np.float32)
-        c_hsv, h_hsv, m_hsv = rgb_to_hsv(cs), rgb_to_hsv(human), rgb_to_hsv(mean)
+        m_hsv = getattr(self, "_mean_hsv", None)
+        if m_hsv is None or m_hsv.shape[:2] != mean.shape[:2]:
+            m_hsv = self._mean_hsv = rgb_to_hsv(mean.astype(np.float32))
+        c_hsv, h_hsv = rgb_to_hsv(cs.astype(np.float32)), rgb_to_hsv(human.astype(np.float32))
         sv = self._transfer(c_hsv[..., 1:].astype(np.float32),
                             (k * (h_hsv[..., 1:] - m_hsv[..., 1:])).astype(np.float32))
         out_hsv = np.concatenate([c_hsv[..., :1], np.clip(sv, 0.0, 1.0)], axis=-1)

@@ -1,0 +1,194 @@
+"""The texture rebuild after a live drag, without blocking Blender.
+
+When the landmarks have been still for a moment (handlers.live_step), ``start`` runs the region
+search on the main thread (~1 ms) and, when it picks other training faces than the face's
+current texture has, synthesises the new texture in a background thread
+(``session.TextureJob``: numpy and the native Poisson solver, which releases the GIL; no bpy in
+the thread). Until it is done the face keeps its current texture: it is in the same UV layout,
+so it is the preview. With *Cartoon follows* the cartoon's surface is re-solved on the main
+thread at once (~30 ms) and its texture joins the job. ``poll`` (each timer tick) shows
+progress once the job runs longer than FEEDBACK_AFTER, then puts the result into the images,
+one step per tick: the pixels (~5 ms per image at 1024²), then each image's packed copy in the
+.blend, a PNG the thread encoded (Image.pack(data=...): a copy; Image.pack() would encode it on
+the main thread, ~65 ms at 1024²).
+
+Without timers (background mode, bpy as a module) the job is waited for and applied at once
+(``ASYNC`` False); tests set ``ASYNC`` to drive the threaded path by calling ``poll``.
+"""
+
+import bpy
+
+from . import feedback
+from . import operators as ops
+from facesketch.core import blender_logic as bl
+from facesketch.core import native as _native
+from facesketch.core import png as _png
+from facesketch.core import session as _session
+
+#: Run the rebuild in a thread and apply it from later timer ticks (timers fire only with a
+#: window: in background mode the rebuild runs to the end at once).
+ASYNC = not bpy.app.background
+#: Seconds between the timer's looks at a running job.
+POLL_INTERVAL = 0.03
+#: Progress and status text once a job has run this long (a cartoon job shows them at once).
+FEEDBACK_AFTER = 0.25
+
+FACE_IMAGE = bl.FACE_OBJECT + " Texture"
+CARTOON_IMAGE = bl.CARTOON_OBJECT + " Texture"
+
+
+def cartoon_follows(scene) -> bool:
+    s = scene.facesketch
+    return (bool(s.cartoon_follows) and s.cartoon_object is not None
+            and bpy.data.objects.get(bl.CARTOON_OBJECT) is not None)
+
+
+def start(ctx, scene, force=False):
+    """Begin the texture rebuild for the face's last solve. Returns the job, or None when there
+    is nothing to rebuild (the search picks the same faces and no cartoon follows). ``force``
+    rebuilds the human texture even then. With ASYNC off the job is finished and applied."""
+    sess = _session.get()
+    ops.discard_texture_job()
+    rec = sess.loaded(ops.model_dir(ctx))
+    if rec is None or sess.last_solve is None or bpy.data.objects.get(bl.FACE_OBJECT) is None:
+        return None
+    st = ops.settings_of(scene)
+    synth = rec.texture_synthesizer(ops.texture_size(ctx))
+    lm3 = sess.last_solve.landmarks3d.copy()
+    gender, ethnicity, tone = st.gender, st.ethnicity, st.skin_tone
+    key = _session.texture_key(synth.size, synth.search(lm3, gender, ethnicity, tone))
+    image = bpy.data.images.get(FACE_IMAGE)
+    need_human = force or key != sess.face_texture_key or sess.face_texture is None or \
+        image is None or tuple(image.size) != (synth.size, synth.size)
+    cartoon = None
+    if cartoon_follows(scene):
+        s = scene.facesketch
+        # the surface follows now, from the face's solve of the same landmarks
+        try:
+            _obj, cs, _human = ops.cartoon_surface(ctx, rec, sess.last_solve)
+            cartoon = (cs.texture, float(s.cartoon_weight), bl.cli_word(s.cartoon_color))
+        except Exception as exc:  # noqa: BLE001 - the face's own texture is still rebuilt
+            print(f"FaceSketch: the cartoon cannot follow the face: {exc}")
+    if not need_human and cartoon is None:
+        return None
+    human_now = sess.face_texture
+    native = _native.load()
+
+    def work(job):  # the background thread: numpy and the native core only
+        out = {}
+        human = human_now
+        if need_human:
+            job.stage = "skin texture"
+            human, report = synth.synthesize(lm3, gender, ethnicity, tone)
+            job.fraction = 0.25 if cartoon else 0.6
+            out[FACE_IMAGE] = (human, bl.image_to_blender_pixels(human),
+                               _png.encode_png(human, level=1, native=native),
+                               _session.texture_key(synth.size, report["regions"]))
+            job.fraction = 0.35 if cartoon else 0.95
+        if cartoon is not None:
+            job.stage = "cartoon texture"
+            tex = synth.cartoon_texture(human, *cartoon)
+            job.fraction = 0.85
+            out[CARTOON_IMAGE] = (tex, bl.image_to_blender_pixels(tex),
+                                  _png.encode_png(tex, level=1, native=native), None)
+            job.fraction = 0.95
+        job.stage = "applying"
+        return out
+
+    job = _session.TextureJob(work, "texture", cartoon=cartoon is not None, steps=None)
+    sess.job = job
+    job.start()
+    if not ASYNC:
+        job.wait()
+        while not poll(ctx):
+            pass
+    return job
+
+
+def poll(ctx=None) -> bool:
+    """Advance the running job by one step. True when no job is left (none, or just applied)."""
+    sess = _session.get()
+    job = sess.job
+    if job is None:
+        if sess.dropped_feedback:  # a model reload dropped a job that showed progress
+            sess.dropped_feedback = False
+            feedback.end(ctx)
+        return True
+    if not job.done():
+        if not job.feedback and (job.info["cartoon"] or job.elapsed() > FEEDBACK_AFTER):
+            job.feedback = True
+            feedback.begin("updating the texture", ctx)
+        elif job.feedback:
+            feedback.update(job.fraction, f"updating the {job.stage}", ctx)
+        return False
+    try:
+        if job.error is not None:
+            raise job.error
+        if job.info["steps"] is None:
+            job.info["steps"] = _steps(job.result)
+        steps = job.info["steps"]
+        if steps:
+            steps.pop(0)()
+            if job.feedback:
+                feedback.update(0.96 + 0.04 * (1 - len(steps) / 4), "applying the texture", ctx)
+            if steps:
+                return False
+    except Exception as exc:  # noqa: BLE001 - from a timer: never raise into Blender
+        print(f"FaceSketch: the texture rebuild failed: {type(exc).__name__}: {exc}")
+    sess.job = None
+    job.applied = True
+    if job.feedback:
+        feedback.end(ctx)
+    return True
+
+
+def _steps(result) -> list:
+    """The main-thread steps that put a job's result into Blender, each short: the pixels of
+    every image, then each image's packed copy (so a saved .blend keeps it)."""
+    sess = _session.get()
+    steps, packs = [], []
+    for name, (img, flat, data, key) in result.items():
+        made = {}
+
+        def put(name=name, img=img, flat=flat, key=key, made=made):
+            target = bl.FACE_OBJECT if name == FACE_IMAGE else bl.CARTOON_OBJECT
+            if bpy.data.objects.get(target) is None:  # deleted meanwhile: no orphan image
+                return
+            h, w = img.shape[:2]
+            old = bpy.data.images.get(name)
+            reuse = old is not None and tuple(old.size) == (w, h) and (
+                old.source == 'GENERATED' or (old.source == 'FILE' and old.packed_file is not None))
+            im = ops.image_from_pixels(name, w, h, flat, pack=False, in_place=True)
+            if not reuse:  # made anew (another size): give it to the material
+                made["new"] = True
+                if name == FACE_IMAGE:
+                    face = bpy.data.objects.get(bl.FACE_OBJECT)
+                    if face is not None and face.type == 'MESH':
+                        mat = ops.textured_material(bl.FACE_OBJECT, im)
+                        if not face.data.materials:
+                            face.data.materials.append(mat)
+                else:
+                    ops.set_cartoon_texture(bpy.context.scene, None, im)
+            if name == FACE_IMAGE:
+                sess.face_texture, sess.face_texture_key = img, key
+
+        def pack(name=name, data=data, made=made):
+            im = bpy.data.images.get(name)
+            # a generated image is packed by Blender once (its source becomes FILE); a packed one
+            # takes the thread's PNG
+            ops.pack_image(name, None if made or im is None or im.source != 'FILE' else data)
+
+        steps.append(put)
+        packs.append(pack)
+    return steps + packs
+
+
+def finish_now(ctx=None) -> None:
+    """Wait for the running job and apply it completely (before saving the .blend)."""
+    sess = _session.get()
+    job = sess.job
+    if job is None:
+        return
+    job.wait()
+    while not poll(ctx):
+        pass

@@ -1,0 +1,1099 @@
+"""The full head (issue 13): the reconstructed face stitched into MakeHuman's hm08 head and
+neck, with its parts (eyes, eyebrows, eyelashes, teeth, tongue) and the head texture. bpy-free.
+
+Geometry (:class:`HeadModel`). The head is the hm08 ``body`` group cut at a neck line (the plane
+y = :data:`NECK_CUT_DM`, every quad with all four corners above it), in ascending hm08 vertex
+order, so MakeHuman / MPFB2 rigs and weights apply. It is closed but for the neck: hm08's own
+eye sockets and mouth cavity lie behind the face's eye and mouth openings, and the eyes and
+teeth/tongue proxies sit in them. Given the reconstructed face X (template order, mm):
+
+1. the MakeHuman macro and face-modifier targets (plus translation, a uniform scale and a
+   linearised rotation) are fitted to X - X0 on the face by ridge-regularised least squares;
+2. every head and helper vertex gets the fitted targets' shape;
+3. the face keeps X exactly, and the residual X - fit on the face's outer rings is carried over
+   the rest of the head by a biharmonic extension (zero at the neck cut), so the seam is smooth;
+4. the helper geometry the proxies hang on (helper-l/r-eye, eyelashes, teeth, tongue) follows
+   rigidly (eyes, teeth, tongue: the mean residual around them) or locally (eyelashes).
+
+All of it is linear in X and is precomputed at build time (:func:`build_assets`, scipy) as a few
+dense matrices in the model bundle; at run time a head is three matrix products (numpy only).
+
+Parts. MakeHuman's proxy rule (``<name>.fit.json``): vertex[i] = sum_k w[i][k] *
+base[ref[i][k]] + offsets[i] on the morphed hm08 mesh. Eyes: HighPolyEyes with one of the nine
+iris textures (:data:`IRISES`). Eyebrows: 001, 006 or 010, alpha cards whose colour is the
+skin tone darkened (:func:`brow_tint`). Eyelashes 01, teeth, tongue.
+
+Texture (:class:`HeadTexturer`). The MakeHuman skin of the face texture's base subject (the
+same skins, age blend and tone the face texture comes from), in hm08's body UV layout at the
+output size, tinted so its mean colour around the face matches the face texture's, and the
+face texture Poisson-blended into it over the face region (no seam).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: The neck line: hm08 body quads with every corner above this height (decimetres) are kept.
+NECK_CUT_DM = 5.9
+#: The proxies (kind -> MakeHuman proxy name(s)); eyebrows has a choice of three.
+PROXIES = {"eyes": ("HighPolyEyes",), "eyebrows": ("eyebrow001", "eyebrow006", "eyebrow010"),
+           "eyelashes": ("Eyelashes01",), "teeth": ("Teeth_Base",), "tongue": ("tongue01",)}
+PARTS = ("eyes", "eyebrows", "eyelashes", "teeth", "tongue")
+IRISES = ("blue", "bluegreen", "brown", "brownlight", "deepblue", "green", "grey", "ice",
+          "lightblue")
+DEFAULT_IRIS = "brown"
+EYEBROW_STYLES = ("001", "006", "010")
+DEFAULT_EYEBROWS = "001"
+OUTPUTS = ("face", "head")
+#: Format version of the head assets in the bundle (head/head.npz, head/parts/*.npz).
+ASSET_VERSION = 1
+#: Ridge weight of the target fit (mm^2 of face misfit per unit target weight; 100..1000 give
+#: the smallest error on the rest of the held-out heads, whose true MakeHuman heads are known),
+#: and the (almost nil) one of the rigid terms.
+RIDGE_MM2 = 300.0
+RIDGE_RIGID_MM2 = 1e-6
+#: Filter factors s^2 / (s^2 + lambda) below this are dropped from the stored fit.
+FILTER_MIN = 1e-4
+#: Face rings (from its outer border inward) that hold the biharmonic extension.
+EXTENSION_RINGS = 2
+#: The Laplacian of the biharmonic extension: "cotan" (reproduces linear fields on the irregular
+#: mesh, so the residual's slope carries across the border) or "uniform".
+LAPLACIAN = "cotan"
+#: Eyebrow colour: the skin tone's colour times this (a darker brow of the same hue).
+BROW_DARKEN = 0.35
+HM08_TO_MM = 100.0
+
+
+from .bundle import BundleError
+
+
+class HeadAssetsMissing(BundleError):
+    """The bundle has no (complete) head assets; the message names the file."""
+
+
+# ============================================================================================
+# Build time (scipy allowed)
+# ============================================================================================
+
+def _body_quads(base) -> np.ndarray:
+    q = base.quads
+    return q[(q < 13380).all(axis=1)], np.flatnonzero((q < 13380).all(axis=1))
+
+
+def _vertex_groups(data: Path) -> dict:
+    return json.loads((data / "makehuman" / "mesh_metadata" / "basemesh_vertex_groups.json")
+                      .read_text())
+
+
+def _group_vertices(groups: dict, name: str) -> np.ndarray:
+    return np.concatenate([np.arange(a, b + 1) for a, b in groups[name]])
+
+
+def _triangulate(quads: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Quads split along the shorter diagonal (as template.build_template does), 2 per quad."""
+    d02 = np.linalg.norm(pos[quads[:, 0]] - pos[quads[:, 2]], axis=1)
+    d13 = np.linalg.norm(pos[quads[:, 1]] - pos[quads[:, 3]], axis=1)
+    split02 = d02 <= d13
+    return np.where(split02[:, None, None],
+                    np.stack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]], 1),
+                    np.stack([quads[:, [0, 1, 3]], quads[:, [1, 2, 3]]], 1)).reshape(-1, 3)
+
+
+def _read_proxy_obj(path: Path):
+    """A proxy OBJ's faces (vertex and UV index lists) and UVs; positions are not needed."""
+    uvs, faces, fuv, nv = [], [], [], 0
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("v "):
+            nv += 1
+        elif line.startswith("vt "):
+            uvs.append([float(t) for t in line.split()[1:3]])
+        elif line.startswith("f "):
+            toks = line.split()[1:]
+            faces.append([int(t.split("/")[0]) - 1 for t in toks])
+            fuv.append([int(t.split("/")[1]) - 1 if "/" in t and t.split("/")[1] else -1
+                        for t in toks])
+    sizes = np.array([len(f) for f in faces], np.int64)
+    return nv, np.asarray(uvs, np.float64), sizes, np.concatenate(faces), np.concatenate(fuv)
+
+
+def _uniform_laplacian(n: int, edges: np.ndarray):
+    import scipy.sparse as sp
+
+    i, j = edges[:, 0], edges[:, 1]
+    a = sp.coo_matrix((np.ones(2 * len(i)), (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
+    a.data[:] = 1.0
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    return (sp.diags(deg) - a).tocsr()
+
+
+def _cotan_laplacian(v: np.ndarray, tris: np.ndarray):
+    """The cotangent Laplacian (positive semi-definite) and the barycentric vertex areas."""
+    import scipy.sparse as sp
+
+    n = len(v)
+    rows, cols, vals = [], [], []
+    area = np.zeros(n)
+    for k in range(3):
+        i, j, o = tris[:, k], tris[:, (k + 1) % 3], tris[:, (k + 2) % 3]
+        a, b = v[i] - v[o], v[j] - v[o]
+        cross = np.linalg.norm(np.cross(a, b), axis=1)
+        cot = (a * b).sum(1) / np.maximum(cross, 1e-12)
+        cot = np.clip(cot, -10.0, 10.0)
+        rows += [i, j]
+        cols += [j, i]
+        vals += [-0.5 * cot, -0.5 * cot]
+        np.add.at(area, i, cross / 6.0)
+    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n)).tocsr()
+    L = W - sp.diags(np.asarray(W.sum(axis=1)).ravel())
+    return L.tocsr(), np.maximum(area, 1e-9)
+
+
+def _quad_edges(quads: np.ndarray) -> np.ndarray:
+    e = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]])
+    return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def build_assets(data: Path | str | None = None, tmpl=None, progress=None) -> dict:
+    """Everything the run time needs for heads, from the open data: ``{"head": arrays,
+    "parts": {proxy name: arrays}, "textures": {bundle name: source path},
+    "skins": {bundle name: source path}, "info": {...}}`` (see bundle.write)."""
+    import scipy.linalg as sla
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from . import makehuman as _mh
+    from . import template as _template
+    from .paths import data_dir as _data_dir
+
+    t0 = time.perf_counter()
+    data = Path(_data_dir(data))
+    tmpl = tmpl or _mh.get_template(data)
+    base = _template.read_base_mesh(data)
+    groups = _vertex_groups(data)
+    nbody = int(groups["body"][0][1]) + 1
+    q = base.quads
+    body_sel = (q < nbody).all(axis=1)
+    above = base.vertices[:, 1] > NECK_CUT_DM
+    head_q_ids = np.flatnonzero(body_sel & above[q].all(axis=1))
+    head_quads_hm = q[head_q_ids]
+    # The connected part holding the face (the cut leaves one piece, checked).
+    H = np.unique(head_quads_hm.ravel())
+    if not np.isin(tmpl.hm08_vertices, H).all():
+        raise ValueError("the neck cut removes face vertices")
+    pos_of = -np.ones(len(base.vertices), np.int64)
+    pos_of[H] = np.arange(len(H))
+    hq = pos_of[head_quads_hm]
+    face_index = pos_of[tmpl.hm08_vertices]            # template vertex k -> head vertex
+    is_face = np.zeros(len(H), bool)
+    is_face[face_index] = True
+    rest = np.flatnonzero(~is_face)
+
+    # Triangles: the face's quads as the template splits them (so the face is face.obj's
+    # triangulation), the others along their shorter diagonal.
+    t_head = face_index[tmpl.triangles]
+    face_quad = is_face[hq].all(axis=1)
+    tri_rest = _triangulate(hq[~face_quad], base.vertices[H])
+    triangles = np.concatenate([t_head, tri_rest]).astype(np.int64)
+    tri_is_face = np.r_[np.ones(len(t_head), bool), np.zeros(len(tri_rest), bool)]
+    # Check: the face quads' triangles are the template's.
+    if face_quad.sum() * 2 != len(t_head):
+        raise ValueError("the template's triangles are not the face quads of the head")
+
+    # UVs (hm08 body layout, per corner).
+    quv_hm = base.quad_uv[head_q_ids]
+    uv_ids = np.unique(quv_hm.ravel())
+    uv_pos = -np.ones(len(base.uv), np.int64)
+    uv_pos[uv_ids] = np.arange(len(uv_ids))
+    head_uv = base.uv[uv_ids]
+    quad_uv = uv_pos[quv_hm]
+    # Triangles with the UV of each corner (for the head texture's raster): per triangle
+    # corner the uv index of that vertex within its quad.
+    tri_uv = np.zeros_like(triangles)
+    corner_uv = {}
+    for qi in range(len(hq)):
+        for k in range(4):
+            corner_uv[(qi, int(hq[qi, k]))] = int(quad_uv[qi, k])
+    # map triangles back to quads: face triangles come from template quads, rest from ~face_quad
+    quad_of_tri = np.empty(len(triangles), np.int64)
+    fq = np.flatnonzero(face_quad)
+    # template triangles are 2 per face polygon in sorted polygon order; head face quads are
+    # in base-mesh order too, and both are sorted by quad index -> same order.
+    quad_of_tri[:len(t_head)] = np.repeat(fq, 2)
+    quad_of_tri[len(t_head):] = np.repeat(np.flatnonzero(~face_quad), 2)
+    for ti, (qi, tri) in enumerate(zip(quad_of_tri, triangles)):
+        tri_uv[ti] = [corner_uv[(int(qi), int(v))] for v in tri]
+
+    # Helper vertices the proxies hang on, and the proxies.
+    proxy_dir = data / "makehuman" / "proxies"
+    parts, textures = {}, {}
+    helper_needed = set()
+    for kind, names in PROXIES.items():
+        for name in names:
+            folder = proxy_dir / kind / name
+            fit = json.loads((folder / f"{name}.fit.json").read_text())
+            ref = np.asarray(fit["ref_vertices"], np.int64)
+            w = np.asarray(fit["weights"], np.float64)
+            off = np.asarray(fit["offsets"], np.float64)
+            ref = np.where(w == 0.0, ref[:, :1], ref)  # unused refs: any vertex, weight 0
+            nv, uvs, sizes, fidx, fuv = _read_proxy_obj(folder / f"{name}.obj")
+            if nv != len(ref):
+                raise ValueError(f"{folder}: OBJ and fit.json disagree on the vertex count")
+            helper_needed.update(int(i) for i in np.unique(ref) if pos_of[i] < 0)
+            mats = fit.get("materials") or []
+            pngs = sorted(p.name for p in folder.glob("*.png"))
+            parts[name] = {"kind": kind, "ref_hm08": ref, "weights": w, "offsets_mm": off * HM08_TO_MM,
+                           "uv": uvs, "face_sizes": sizes, "face_vertices": fidx, "face_uv": fuv,
+                           "textures": pngs, "materials": mats}
+            for p in pngs:
+                textures[f"head/parts/{name}/{p}"] = folder / p
+    P = np.asarray(sorted(helper_needed), np.int64)
+    if len(P) and (P < nbody).any():
+        raise ValueError("a proxy hangs on body vertices outside the head")
+    allv = np.r_[H, P]
+    all_pos = -np.ones(len(base.vertices), np.int64)
+    all_pos[allv] = np.arange(len(allv))
+    for name, p in parts.items():
+        p["ref"] = all_pos[p.pop("ref_hm08")]
+        if (p["ref"] < 0).any():
+            raise ValueError(f"{name}: references vertices outside the head and its helpers")
+    x0 = _template.hm08_to_model(base.vertices[allv], tmpl.origin_hm08_mm)
+    if not np.allclose(x0[face_index], tmpl.vertices, atol=1e-6):
+        raise ValueError("head and template disagree on the neutral face")
+
+    # ---- the target basis on all vertices (mm), plus translation, scale, rotation
+    tdir = _mh.targets_dir(data)
+    cols, names = [], []
+    for path in sorted((tdir / "macrodetails").glob("*.target")):
+        d = _mh.load_target(path, allv)
+        if np.abs(d).max() > 0:
+            cols.append(d.ravel())
+            names.append(f"macrodetails/{path.stem}")
+    for m in _mh.face_modifiers(data):
+        if m.name in _mh.POSE_MODIFIERS:
+            continue
+        for side, path in (("decr", m.decr), ("incr", m.incr)):
+            if path is None:
+                continue
+            d = _mh.load_target(path, allv)
+            if np.abs(d).max() > 0:
+                cols.append(d.ravel())
+                names.append(f"{m.name}:{side}")
+    centre = tmpl.vertices.mean(axis=0)
+    rel = x0 - centre
+    n_targets = len(cols)
+    for k in range(3):
+        e = np.zeros((len(allv), 3))
+        e[:, k] = 1.0
+        cols.append(e.ravel())
+        names.append(f"translate:{'xyz'[k]}")
+    cols.append(rel.ravel())
+    names.append("scale")
+    for k in range(3):
+        axis = np.zeros(3)
+        axis[k] = 1.0
+        cols.append(np.cross(axis, rel).ravel())
+        names.append(f"rotate:{'xyz'[k]}")
+    B = np.stack(cols, axis=1)                        # 3N x K
+    rows_face = (3 * face_index[:, None] + np.arange(3)).ravel()
+    BF = B[rows_face]                                 # 3F x K (template order)
+    # Ridge on the target weights (RIDGE_MM2 per unit weight), almost none on the rigid terms:
+    # scaled columns B~ = B Lambda^-1/2 make it a unit ridge, c = Lambda^-1/2 V f(s) U^T d.
+    lam = np.full(B.shape[1], RIDGE_MM2)
+    lam[n_targets:] = RIDGE_RIGID_MM2
+    scale = 1.0 / np.sqrt(lam)
+    U, s, Vt = sla.svd(BF * scale, full_matrices=False)
+    filt = s ** 2 / (s ** 2 + 1.0)
+    r = int((filt > FILTER_MIN).sum())
+    U, s, Vt = U[:, :r], s[:r], Vt[:r]
+    fit_q_all = (B * scale) @ (Vt.T * (s / (s ** 2 + 1.0)))   # 3N x r
+    fit_p = U.T                                                # r x 3F
+
+    # ---- biharmonic extension of the face residual over the rest of the head
+    nh = len(H)
+    edges = _quad_edges(hq)
+    L = _uniform_laplacian(nh, edges)
+    if LAPLACIAN == "cotan":
+        Lc, mass = _cotan_laplacian(x0[:nh], triangles)
+        L2 = (Lc @ sp.diags(1.0 / mass) @ Lc).tocsr()
+    else:
+        L2 = (L @ L).tocsr()
+    # neck boundary (boundary edges of the head surface): fixed at zero residual
+    e_all = np.concatenate([hq[:, [0, 1]], hq[:, [1, 2]], hq[:, [2, 3]], hq[:, [3, 0]]])
+    es, cnt = np.unique(np.sort(e_all, axis=1), axis=0, return_counts=True)
+    neck = np.unique(es[cnt == 1].ravel())
+    if is_face[neck].any():
+        raise ValueError("the neck cut touches the face")
+    # face rings from the border inward
+    adj = L.copy()
+    adj.setdiag(0)
+    adj.eliminate_zeros()
+    adj.data[:] = 1.0
+    ring = np.zeros(nh, bool)
+    frontier = ~is_face
+    rings = []
+    for _ in range(EXTENSION_RINGS):
+        nb = (adj @ frontier.astype(float)) > 0
+        new = nb & is_face & ~ring
+        rings.append(np.flatnonzero(new))
+        ring |= new
+        frontier = new
+    ring_face = np.flatnonzero(ring)                  # head indices of the ring vertices
+    free = rest[~np.isin(rest, neck)]
+    fixed_face = np.flatnonzero(is_face)
+    # The rest of the head falls apart into the outer part (skull, ears, neck) and the pockets
+    # behind the face's openings (eye sockets, mouth cavity), joined to the face only at its
+    # rims. The outer part gets the biharmonic extension (smooth across the border); the
+    # pockets the harmonic one (no overshoot: they follow their rim without folding into it).
+    import scipy.sparse.csgraph as csg
+
+    ee = edges[(~is_face[edges]).all(axis=1)]
+    g = sp.coo_matrix((np.ones(len(ee)), (ee[:, 0], ee[:, 1])), shape=(nh, nh))
+    _, comp = csg.connected_components(g, directed=False)
+    outer_comp = np.bincount(comp[neck]).argmax()
+    pocket = ~is_face & (comp != outer_comp)
+    Lh = _cotan_laplacian(x0[:nh], triangles)[0] if LAPLACIAN == "cotan" else L
+    M = sp.diags((~pocket).astype(float)) @ L2 + sp.diags(pocket.astype(float)) @ Lh
+    M = M.tocsr()
+    A = M[free][:, free].tocsc()
+    rhs = -M[free][:, fixed_face]                      # times the face residual
+    solve = spla.factorized(A)
+    rhs_d = rhs.toarray()
+    E_free = np.column_stack([solve(rhs_d[:, j]) for j in range(rhs_d.shape[1])]) \
+        if rhs_d.shape[1] else np.zeros((len(free), 0))
+    # columns of fixed_face that matter (non-zero)
+    used = np.flatnonzero((np.abs(E_free).max(axis=0) > 0) | np.isin(fixed_face, ring_face))
+    # rest vertices: neck rows are zero
+    E_rest = np.zeros((len(rest), len(used)))
+    rest_pos = -np.ones(nh, np.int64)
+    rest_pos[rest] = np.arange(len(rest))
+    E_rest[rest_pos[free]] = E_free[:, used]
+    # in terms of template vertices
+    tmpl_of_head = -np.ones(nh, np.int64)
+    tmpl_of_head[face_index] = np.arange(len(face_index))
+    ext_cols = tmpl_of_head[fixed_face[used]]
+
+    # residual over the whole head, as a linear map of the used face residuals:
+    # head vertex h: face -> its own residual (a unit row), rest -> E_rest row
+    def head_residual_rows(hidx: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(hidx), len(used)))
+        col_of_tmpl = {int(t): j for j, t in enumerate(ext_cols)}
+        for i, h in enumerate(hidx):
+            if is_face[h]:
+                j = col_of_tmpl.get(int(tmpl_of_head[h]))
+                if j is None:
+                    raise ValueError("helper weights on a face vertex outside the rings")
+                out[i, j] = 1.0
+            else:
+                out[i] = E_rest[rest_pos[h]]
+        return out
+
+    # helpers: rigid groups follow the mean residual of their nearest head vertices; the
+    # eyelashes follow their nearest head vertices (inverse-distance weights)
+    rigid = {"helper-l-eye": 40, "helper-r-eye": 40, "helper-upper-teeth": 40,
+             "helper-lower-teeth": 40, "helper-tongue": 40}
+    headx = x0[:nh]
+    E_help = np.zeros((len(P), len(used)))
+    ring_or_rest = np.r_[ring_face, rest]             # head vertices with a known residual row
+    assigned = np.zeros(len(P), bool)
+    for gname, k in rigid.items():
+        members = np.intersect1d(_group_vertices(groups, gname), P)
+        if not len(members):
+            continue
+        c = x0[nh + np.searchsorted(P, members)].mean(axis=0)
+        d = np.linalg.norm(headx[ring_or_rest] - c, axis=1)
+        near = ring_or_rest[np.argsort(d)[:k]]
+        row = head_residual_rows(near).mean(axis=0)
+        E_help[np.searchsorted(P, members)] = row
+        assigned[np.searchsorted(P, members)] = True
+    for i in np.flatnonzero(~assigned):
+        d = np.linalg.norm(headx[ring_or_rest] - x0[nh + i], axis=1)
+        o = np.argsort(d)[:4]
+        w = 1.0 / np.maximum(d[o], 1e-3)
+        E_help[i] = (w[:, None] * head_residual_rows(ring_or_rest[o])).sum(axis=0) / w.sum()
+    ext = np.concatenate([E_rest, E_help])            # (R + P) x used
+
+    # seam: the face-border vertices (face vertices in a non-face triangle) and their incident
+    # triangles, tagged by side, for the seam metric; the outer border is the largest loop
+    tri_face = tri_is_face
+    in_rest_tri = np.zeros(nh, bool)
+    in_rest_tri[triangles[~tri_face].ravel()] = True
+    border = np.flatnonzero(is_face & in_rest_tri)
+    bpos = -np.ones(nh, np.int64)
+    bpos[border] = np.arange(len(border))
+    t_rep = np.repeat(np.arange(len(triangles)), 3)
+    v_rep = triangles.ravel()
+    sel = bpos[v_rep] >= 0
+    seam_inc = np.column_stack([bpos[v_rep[sel]], t_rep[sel], tri_face[t_rep[sel]]]).astype(np.int64)
+    # loops: connected components of the border vertices along triangle edges
+    import scipy.sparse.csgraph as csg
+
+    te = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    te = te[(bpos[te] >= 0).all(axis=1)]
+    g = sp.coo_matrix((np.ones(len(te)), (bpos[te[:, 0]], bpos[te[:, 1]])),
+                      shape=(len(border), len(border)))
+    _, lab = csg.connected_components(g, directed=False)
+    outer_label = np.bincount(lab).argmax()
+    seam_outer = (lab == outer_label).astype(np.int64)
+
+    other = np.r_[rest, np.arange(nh, len(allv))]
+    rows_other = (3 * other[:, None] + np.arange(3)).ravel()
+    rows_ring = (3 * face_index[ext_cols][:, None] + np.arange(3)).ravel()
+    head = {
+        "format_version": np.array([ASSET_VERSION], np.int64),
+        "hm08": allv.astype(np.int64), "n_head": np.array([nh], np.int64),
+        "face_index": face_index.astype(np.int64), "rest_index": rest.astype(np.int64),
+        "x0": x0.astype(np.float64),
+        "fit_p": fit_p.astype(np.float32), "fit_q_other": fit_q_all[rows_other].astype(np.float32),
+        "fit_q_ring": fit_q_all[rows_ring].astype(np.float32),
+        "ext": ext.astype(np.float32), "ext_cols": ext_cols.astype(np.int64),
+        "quads": hq.astype(np.int64), "quad_uv": quad_uv.astype(np.int64),
+        "uv": head_uv.astype(np.float64), "triangles": triangles, "triangle_uv": tri_uv,
+        "fit_filter": filt[:r].astype(np.float64), "seam_vertices": border.astype(np.int64),
+        "seam_incidence": seam_inc, "seam_outer": seam_outer, "neck": neck.astype(np.int64),
+    }
+    info = {"vertices": int(nh), "helpers": int(len(P)), "quads": int(len(hq)),
+            "targets": n_targets, "fit_rank": r, "ridge_mm2": RIDGE_MM2,
+            "extension_columns": int(len(used)), "pocket_vertices": int(pocket.sum()), "neck_cut_dm": NECK_CUT_DM,
+            "seconds": round(time.perf_counter() - t0, 2)}
+    if progress:
+        progress(f"  head: {nh} vertices + {len(P)} helpers, {n_targets} targets (rank {r}), "
+                 f"extension {len(used)} columns, {info['seconds']:.1f} s")
+    return {"head": head, "parts": parts, "textures": textures, "info": info}
+
+
+# ============================================================================================
+# Run time (numpy only)
+# ============================================================================================
+
+#: head.npz arrays: name -> (dtype kind, ndim); shapes are cross-checked in _validate_head.
+_HEAD_ARRAYS = {"format_version": ("i", 1), "hm08": ("i", 1), "n_head": ("i", 1),
+                "face_index": ("i", 1), "rest_index": ("i", 1), "x0": ("f", 2),
+                "fit_p": ("f", 2), "fit_q_other": ("f", 2), "fit_q_ring": ("f", 2), "ext": ("f", 2), "ext_cols": ("i", 1),
+                "quads": ("i", 2), "quad_uv": ("i", 2), "uv": ("f", 2), "triangles": ("i", 2),
+                "triangle_uv": ("i", 2), "fit_filter": ("f", 1), "seam_vertices": ("i", 1),
+                "seam_incidence": ("i", 2), "seam_outer": ("i", 1), "neck": ("i", 1)}
+_PART_ARRAYS = {"format_version": ("i", 1), "ref": ("i", 2), "weights": ("f", 2),
+                "offsets_mm": ("f", 2), "uv": ("f", 2), "face_sizes": ("i", 1),
+                "face_vertices": ("i", 1), "face_uv": ("i", 1)}
+
+
+def _load_npz(path: Path, spec: dict) -> dict:
+    """An npz of plain arrays (no pickles), every listed array present with its kind and rank,
+    finite; BundleError-style ValueError naming the file otherwise."""
+    if not path.is_file():
+        raise HeadAssetsMissing(f"{path}: missing from the model bundle (head output needs it; "
+                                "rebuild with tools/facesketch build-model)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - zip/format errors of a crafted file
+        raise BundleError(f"{path}: not a readable head asset file ({type(exc).__name__}: "
+                         f"{exc})") from None
+    for name, (kind, ndim) in spec.items():
+        a = out.get(name)
+        if a is None:
+            raise BundleError(f"{path}: lacks the array {name!r}")
+        if a.dtype.kind not in (("i", "u") if kind == "i" else ("f",)) or a.ndim != ndim:
+            raise BundleError(f"{path}: array {name!r} is {a.dtype} with {a.ndim} dimensions")
+        if kind == "f" and not np.isfinite(a).all():
+            raise BundleError(f"{path}: array {name!r} has non-finite values")
+    v = out["format_version"]
+    if v.shape != (1,) or int(v[0]) != ASSET_VERSION:
+        raise BundleError(f"{path}: head asset format version {v.tolist()}, this FaceSketch "
+                         f"reads version {ASSET_VERSION}; rebuild the model bundle")
+    return out
+
+
+def _check(cond: bool, path: Path, what: str) -> None:
+    if not cond:
+        raise BundleError(f"{path}: {what}")
+
+
+def _in_range(a: np.ndarray, n: int) -> bool:
+    return a.size == 0 or (int(a.min()) >= 0 and int(a.max()) < n)
+
+
+@dataclass
+class Part:
+    """A fitted proxy: vertices (mm, model frame), polygon faces (sizes + flat vertex / uv
+    indices), UVs, its texture file in the bundle and the material's settings."""
+
+    kind: str
+    name: str
+    vertices: np.ndarray
+    uv: np.ndarray
+    face_sizes: np.ndarray
+    face_vertices: np.ndarray
+    face_uv: np.ndarray
+    texture: Path
+    alpha: bool = False
+    tint: tuple | None = None
+
+
+@dataclass
+class Head:
+    """A head: hm08 vertices (ascending hm08 order, mm), its quads/triangles and UVs, the
+    helper vertices the parts hang on, and what was done."""
+
+    vertices: np.ndarray          # #H by 3
+    hm08_vertices: np.ndarray     # #H
+    quads: np.ndarray             # #Q by 4 (into vertices)
+    quad_uv: np.ndarray           # #Q by 4 (into uv)
+    uv: np.ndarray                # #U by 2 (hm08 body UV layout)
+    triangles: np.ndarray         # #T by 3
+    face_index: np.ndarray        # template vertex k is vertices[face_index[k]]
+    all_vertices: np.ndarray      # head + helpers (the proxies' reference vertices)
+    info: dict
+
+
+class HeadModel:
+    """The head assets of a model bundle, validated when loaded; ``solve`` makes a head from a
+    face in a few milliseconds (matrix products)."""
+
+    def __init__(self, bundle, template_vertices: int):
+        self.bundle = bundle
+        files = bundle.head_files()          # BundleError / HeadAssetsMissing naming the file
+        path = files["head"]
+        a = _load_npz(path, _HEAD_ARRAYS)
+        nh = int(a["n_head"][0]) if a["n_head"].shape == (1,) else -1
+        n_all = len(a["hm08"])
+        nf = template_vertices
+        _check(0 < nh <= n_all and a["x0"].shape == (n_all, 3), path, "vertex counts disagree")
+        _check(a["face_index"].shape == (nf,) and _in_range(a["face_index"], nh)
+               and len(np.unique(a["face_index"])) == nf, path,
+               f"face_index is not {nf} distinct head vertices")
+        rest = a["rest_index"]
+        _check(rest.shape == (nh - nf,) and _in_range(rest, nh)
+               and not np.isin(rest, a["face_index"]).any(), path,
+               "rest_index is not the head vertices outside the face")
+        _check(np.all(np.diff(a["hm08"][:nh]) > 0) and _in_range(a["hm08"], 1 << 20), path,
+               "the head's hm08 indices are not ascending")
+        r = a["fit_p"].shape[0]
+        nu = len(a["ext_cols"])
+        _check(a["fit_p"].shape == (r, 3 * nf) and a["fit_q_other"].shape == (3 * (n_all - nf), r)
+               and a["fit_q_ring"].shape == (3 * nu, r), path, "fit matrices have the wrong shapes")
+        _check(a["ext"].shape == (n_all - nf, nu) and _in_range(a["ext_cols"], nf), path,
+               "extension matrix has the wrong shape")
+        _check(a["quads"].shape[1:] == (4,) and _in_range(a["quads"], nh)
+               and a["quad_uv"].shape == a["quads"].shape and a["uv"].shape[1:] == (2,)
+               and _in_range(a["quad_uv"], len(a["uv"])), path, "bad head quads or UVs")
+        _check(a["triangles"].shape[1:] == (3,) and _in_range(a["triangles"], nh)
+               and a["triangle_uv"].shape == a["triangles"].shape
+               and _in_range(a["triangle_uv"], len(a["uv"])), path, "bad head triangles")
+        nb = len(a["seam_vertices"])
+        inc = a["seam_incidence"]
+        _check(a["fit_filter"].shape == (r,) and _in_range(a["seam_vertices"], nh)
+               and a["seam_outer"].shape == (nb,) and inc.shape[1:] == (3,)
+               and _in_range(inc[:, 0], nb) and _in_range(inc[:, 1], len(a["triangles"]))
+               and _in_range(inc[:, 2], 2), path, "bad seam tables")
+        self.a = a
+        self.path = path
+        self.n_head = nh
+        self.n_face = nf
+        self.x0 = a["x0"]
+        self.face_index = a["face_index"]
+        self.rest_index = a["rest_index"]
+        self.other = np.r_[rest, np.arange(nh, n_all)]       # rows of ext, in order
+        # float32 products: ~2x faster, errors far below 0.01 mm on these magnitudes
+        self.fit_p = np.ascontiguousarray(a["fit_p"], np.float32)
+        self.fit_q_other = np.ascontiguousarray(a["fit_q_other"], np.float32)
+        self.fit_q_ring = np.ascontiguousarray(a["fit_q_ring"], np.float32)
+        self.ext = np.ascontiguousarray(a["ext"], np.float32)
+        self.ext_cols = a["ext_cols"]
+        self.x0_face = self.x0[self.face_index]
+        self.x0_ring = self.x0_face[self.ext_cols]
+        self.x0_other = self.x0[self.other]
+        self._parts: dict[str, dict] = {}
+
+    # ---- geometry
+    def solve(self, face_vertices: np.ndarray) -> Head:
+        """The head for a face (template order, mm). The face region equals it exactly."""
+        t = time.perf_counter()
+        X = np.asarray(face_vertices, np.float64)
+        if X.shape != (self.n_face, 3) or not np.isfinite(X).all():
+            raise ValueError(f"face vertices must be a finite {self.n_face} by 3 array")
+        z = self.fit_p @ (X - self.x0_face).ravel().astype(np.float32)
+        resid = X[self.ext_cols] - self.x0_ring - (self.fit_q_ring @ z).reshape(-1, 3)
+        other = self.x0_other + (self.fit_q_other @ z).reshape(-1, 3) \
+            + self.ext @ resid.astype(np.float32)
+        allv = np.empty_like(self.x0)
+        allv[self.face_index] = X
+        allv[self.other] = other
+        a = self.a
+        return Head(vertices=allv[:self.n_head], hm08_vertices=a["hm08"][:self.n_head],
+                    quads=a["quads"], quad_uv=a["quad_uv"], uv=a["uv"],
+                    triangles=a["triangles"], face_index=self.face_index, all_vertices=allv,
+                    info={"border_residual_rms_mm":
+                          round(float(np.sqrt((resid ** 2).sum(1).mean())), 4),
+                          "solve_ms": round((time.perf_counter() - t) * 1000.0, 3)})
+
+    # ---- parts
+    def part_assets(self, name: str) -> dict:
+        if name not in self._parts:
+            files = self.bundle.head_files()
+            path = files["parts"].get(name)
+            if path is None:
+                raise HeadAssetsMissing(f"{self.bundle.manifest_path}: lists no proxy {name!r}")
+            a = _load_npz(path, _PART_ARRAYS)
+            n = a["ref"].shape[0]
+            _check(a["ref"].shape == (n, 3) and _in_range(a["ref"], len(self.x0))
+                   and a["weights"].shape == (n, 3) and a["offsets_mm"].shape == (n, 3), path,
+                   "bad proxy fitting arrays")
+            fs_, fv, fu = a["face_sizes"], a["face_vertices"], a["face_uv"]
+            _check(fs_.size > 0 and int(fs_.min()) >= 3 and int(fs_.sum()) == len(fv) == len(fu)
+                   and _in_range(fv, n) and a["uv"].shape[1:] == (2,)
+                   and _in_range(fu, len(a["uv"])), path, "bad proxy faces")
+            self._parts[name] = a
+        return self._parts[name]
+
+    def part(self, head: Head, kind: str, name: str, texture: str, alpha: bool = False,
+             tint=None) -> Part:
+        a = self.part_assets(name)
+        tex = self.bundle.head_files()["textures"].get(f"{name}/{texture}")
+        if tex is None or not tex.is_file():
+            raise HeadAssetsMissing(f"{self.bundle.root / 'head' / 'parts' / name / texture}: "
+                                    "missing from the model bundle")
+        v = np.einsum("nk,nkd->nd", a["weights"], head.all_vertices[a["ref"]]) + a["offsets_mm"]
+        return Part(kind, name, v, a["uv"], a["face_sizes"], a["face_vertices"], a["face_uv"],
+                    tex, alpha, tint)
+
+    # ---- measures
+    def fitted(self, face_vertices: np.ndarray) -> np.ndarray:
+        """The head of the fitted MakeHuman targets alone (no residual): smooth, seamless by
+        construction; the seam metric's reference."""
+        X = np.asarray(face_vertices, np.float64)
+        z = self.fit_p.astype(np.float64) @ (X - self.x0_face).ravel()
+        allv = np.empty_like(self.x0)
+        allv[self.face_index] = self.x0_face + (self.fit_p.T.astype(np.float64)
+                                                @ (self.a["fit_filter"] * z)).reshape(-1, 3)
+        allv[self.other] = self.x0_other + (self.fit_q_other.astype(np.float64) @ z).reshape(-1, 3)
+        return allv[:self.n_head]
+
+    def border_normal_jumps(self, vertices: np.ndarray) -> np.ndarray:
+        """Per face-border vertex: the angle (degrees) between the area-weighted normal of its
+        face triangles and that of its other head triangles."""
+        t = self.a["triangles"]
+        v = np.asarray(vertices, np.float64)
+        n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+        inc = self.a["seam_incidence"]
+        nb = len(self.a["seam_vertices"])
+        acc = np.zeros((2, nb, 3))
+        np.add.at(acc, (inc[:, 2], inc[:, 0]), n[inc[:, 1]])
+        a, b = acc[0], acc[1]
+        c = (a * b).sum(1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-24)
+        return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+    def seam(self, face_vertices: np.ndarray, head: Head | None = None) -> dict:
+        """The seam the stitching adds: per face-border vertex, how much the jump in normal
+        angle across the border (border_normal_jumps) differs from the same jump on the fitted
+        MakeHuman head (fitted; the base mesh itself has jumps of up to 20 degrees there, it
+        is a coarse mesh). Max over the outer border (forehead, temples, jaw) and over the eye
+        and mouth rims (hidden by the eyes and lips)."""
+        head = head or self.solve(face_vertices)
+        d = np.abs(self.border_normal_jumps(head.vertices)
+                   - self.border_normal_jumps(self.fitted(face_vertices)))
+        outer = self.a["seam_outer"].astype(bool)
+        raw = self.border_normal_jumps(head.vertices)
+        return {"outer_max_deg": float(d[outer].max()), "outer_mean_deg": float(d[outer].mean()),
+                "rims_max_deg": float(d[~outer].max()) if (~outer).any() else 0.0,
+                "outer_raw_max_deg": float(raw[outer].max())}
+
+
+def head_obj_text(head: Head, mtl_name: str | None, material: str = "facesketch_head") -> str:
+    """head.obj: hm08 quads with the body UVs (one vt per UV corner), mm, +Y up, face to +Z."""
+    import io
+
+    from .obj import _rows
+
+    v = np.asarray(head.vertices, np.float64)
+    if not np.isfinite(v).all():
+        raise ValueError("head.obj: non-finite vertices")
+    buf = io.StringIO()
+    buf.write("# FaceSketch head (hm08 head and neck, vertices in ascending hm08 order as in "
+              "report.json head.hm08_vertices; mm, +Y up, facing +Z)\n")
+    if mtl_name:
+        buf.write(f"mtllib {mtl_name}\n")
+    buf.write(_rows("v %.5f %.5f %.5f", v))
+    buf.write(_rows("vt %.6f %.6f", np.asarray(head.uv, np.float64)))
+    if mtl_name:
+        buf.write(f"usemtl {material}\n")
+    buf.write("s 1\n")
+    f = np.stack([head.quads + 1, head.quad_uv + 1], axis=2).reshape(len(head.quads), 8)
+    buf.write(_rows("f %d/%d %d/%d %d/%d %d/%d", f))
+    return buf.getvalue()
+
+
+def part_obj_text(part: Part, mtl_name: str) -> str:
+    import io
+
+    from .obj import _rows
+
+    buf = io.StringIO()
+    buf.write(f"# FaceSketch {part.kind} (MakeHuman proxy {part.name} fitted to the head; mm, "
+              "+Y up, facing +Z)\n")
+    buf.write(f"mtllib {mtl_name}\n")
+    buf.write(_rows("v %.5f %.5f %.5f", np.asarray(part.vertices, np.float64)))
+    buf.write(_rows("vt %.6f %.6f", np.asarray(part.uv, np.float64)))
+    buf.write(f"usemtl facesketch_{part.kind}\ns 1\n")
+    fv = part.face_vertices + 1
+    fu = part.face_uv + 1
+    ends = np.cumsum(part.face_sizes)
+    starts = ends - part.face_sizes
+    sizes = np.unique(part.face_sizes)
+    if len(sizes) == 1:
+        k = int(sizes[0])
+        f = np.stack([fv.reshape(-1, k), fu.reshape(-1, k)], axis=2).reshape(-1, 2 * k)
+        buf.write(_rows("f " + " ".join(["%d/%d"] * k), f))
+    else:
+        for s0, s1 in zip(starts, ends):
+            buf.write("f " + " ".join(f"{a}/{b}" for a, b in zip(fv[s0:s1], fu[s0:s1])) + "\n")
+    return buf.getvalue()
+
+
+def part_mtl_text(part: Part, texture_name: str) -> str:
+    lines = [f"newmtl facesketch_{part.kind}", "Ka 1 1 1"]
+    kd = part.tint if part.tint is not None else (1.0, 1.0, 1.0)
+    lines.append("Kd %.4f %.4f %.4f" % tuple(kd))
+    lines += ["Ks 0.05 0.05 0.05" if part.kind != "eyes" else "Ks 0.5 0.5 0.5",
+              "Ns 10" if part.kind != "eyes" else "Ns 200", "illum 2",
+              f"map_Kd {texture_name}"]
+    if part.alpha:
+        lines.append(f"map_d {texture_name}")
+    return "\n".join(lines) + "\n"
+
+
+def brow_tint(skin_rgb) -> tuple:
+    """The eyebrow colour (sRGB 0..1): the skin tone's colour darkened by BROW_DARKEN, so a
+    light skin gets a mid-brown brow and a dark skin a near-black one (documented in README)."""
+    c = np.clip(np.asarray(skin_rgb, np.float64), 0.0, 1.0) * BROW_DARKEN
+    return tuple(round(float(x), 4) for x in c)
+
+
+def validate_options(output: str, iris: str, eyebrows: str) -> None:
+    if output not in OUTPUTS:
+        raise ValueError(f"unknown output {output!r} (expected face or head)")
+    if iris not in IRISES:
+        raise ValueError(f"unknown iris {iris!r} (expected one of {', '.join(IRISES)})")
+    if eyebrows not in EYEBROW_STYLES:
+        raise ValueError(f"unknown eyebrows {eyebrows!r} (expected 001, 006 or 010)")
+
+
+# ============================================================================================
+# Head texture
+# ============================================================================================
+
+def _resize_bilinear(img: np.ndarray, size: int) -> np.ndarray:
+    """Bilinear resampling of a square image to size x size (texel centres aligned)."""
+    n = img.shape[0]
+    if n == size:
+        return np.ascontiguousarray(img, np.float32)
+    pos = (np.arange(size) + 0.5) * (n / size) - 0.5
+    i0 = np.clip(np.floor(pos).astype(np.int64), 0, n - 1)
+    i1 = np.clip(i0 + 1, 0, n - 1)
+    w = np.clip(pos - np.floor(pos), 0.0, 1.0).astype(np.float32)
+    w = np.where(pos < 0, 0.0, w).astype(np.float32)
+    rows = img[i0] * (1 - w)[:, None, None] + img[i1] * w[:, None, None]
+    return np.ascontiguousarray(rows[:, i0] * (1 - w)[None, :, None] + rows[:, i1] * w[None, :, None],
+                                np.float32)
+
+
+def _upsample_rect(img: np.ndarray, f: int) -> np.ndarray:
+    """Bilinear upsampling of an H x W x C image by an integer factor (texel centres aligned)."""
+    def axis(n):
+        pos = (np.arange(n * f) + 0.5) / f - 0.5
+        i0 = np.clip(np.floor(pos).astype(np.int64), 0, n - 1)
+        i1 = np.clip(i0 + 1, 0, n - 1)
+        w = np.where(pos < 0, 0.0, np.clip(pos - np.floor(pos), 0.0, 1.0)).astype(np.float32)
+        return i0, i1, w
+    (r0, r1, wr), (c0, c1, wc) = axis(img.shape[0]), axis(img.shape[1])
+    rows = img[r0] * (1 - wr)[:, None, None] + img[r1] * wr[:, None, None]
+    return rows[:, c0] * (1 - wc)[None, :, None] + rows[:, c1] * wc[None, :, None]
+
+
+def _erode(mask: np.ndarray, k: int) -> np.ndarray:
+    v = mask.copy()
+    for _ in range(k):
+        e = v.copy()
+        e[1:, :] &= v[:-1, :]
+        e[:-1, :] &= v[1:, :]
+        e[:, 1:] &= v[:, :-1]
+        e[:, :-1] &= v[:, 1:]
+        v = e
+    return v
+
+
+class HeadTexturer:
+    """The head texture at one size: the rasters and masks (template- and size-only) made once."""
+
+    def __init__(self, rec, hm: HeadModel, size: int):
+        self.rec, self.hm, self.size, self.fs = rec, hm, size, rec.fs
+        tri32 = np.ascontiguousarray(rec.triangles, np.int32)
+        self._tri32 = tri32
+        body_uv = hm.x0_face_body_uv
+        # The face triangles in the body layout (where the face texture goes), no gutter.
+        self.face_raster = self.fs.UvRaster(body_uv, tri32, size, size, 0)
+        inside = np.asarray(self.face_raster.inside)
+        self.mask = _erode(inside, 2)
+        # where the tint compares the face texture with the skin: the whole face region (both
+        # hold the same eyes, lips and skin there, so the ratio is the tone's)
+        self.band = inside
+        head_raster = self.fs.UvRaster(np.ascontiguousarray(hm.a["uv"], np.float64),
+                                       np.ascontiguousarray(hm.a["triangle_uv"], np.int32),
+                                       size, size, 4)
+        self.valid = np.asarray(head_raster.triangle) >= 0
+        self._skins: dict = {}
+
+    def _skin_image(self, path: Path) -> np.ndarray:
+        from . import images as _images
+
+        key = ("img", str(path))
+        if key not in self._skins:
+            self._skins[key] = np.asarray(_images.read_image(path), np.float32)[..., :3]
+        return self._skins[key]
+
+    def skin(self, subject: int) -> np.ndarray:
+        """The subject's MakeHuman skin (its age blend, variant and tone, as the dataset made
+        its face texture) in the body layout at this size (cached)."""
+        key = ("subject", subject)
+        if key in self._skins:
+            return self._skins[key]
+        files = self.hm.bundle.head_files()["skins"]
+        s = self.rec.bundle.train_subjects[subject]
+        skin, tone = s.get("skin"), s.get("tone")
+        if not isinstance(skin, dict) or not isinstance(tone, dict):
+            raise BundleError(f"{self.hm.bundle.manifest_path}: training subject "
+                              f"{s.get('subject_id')} has no skin entry (rebuild the bundle)")
+        img = None
+        try:
+            for bracket, w in skin["brackets"]:
+                paths = files[f"{bracket}_{skin['ethnicity']}_{skin['gender']}"]
+                p = paths[min(int(skin.get("variant", 1)), len(paths)) - 1]
+                part = float(w) * self._skin_image(p)
+                img = part if img is None else img + part
+            gain = float(tone["gain"]) * np.asarray(tone["cast"], np.float32)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise BundleError(f"{self.hm.bundle.manifest_path}: bad skin entry of subject "
+                              f"{s.get('subject_id')} ({exc})") from None
+        if img is None or gain.shape != (3,) or not np.isfinite(gain).all():
+            raise BundleError(f"{self.hm.bundle.manifest_path}: bad skin entry of subject "
+                              f"{s.get('subject_id')}")
+        out = _resize_bilinear(np.clip(img * gain, 0.0, 1.0).astype(np.float32), self.size)
+        if len([k for k in self._skins if k[0] == "subject"]) >= 4:
+            self._skins.pop(next(k for k in self._skins if k[0] == "subject"))
+        self._skins[key] = out
+        return out
+
+    def _blend(self, base: np.ndarray, guide: np.ndarray) -> np.ndarray:
+        """Poisson image editing of ``guide`` (the face) into ``base`` (the skin) over the face
+        mask, in its membrane form: the result is guide + h inside the mask, h harmonic with
+        h = base - guide on the mask's border. h is smooth, so (as texture.py's cartoon
+        transfer does) the native Poisson solver finds it at 1/4 resolution, on the mask's
+        bounding box only, and it is upsampled bilinearly; sizes that are not multiples of 4
+        solve at full size. ``base`` is changed in place and returned."""
+        mask, valid, size = self.mask, self.valid, self.size
+        f = 4 if size >= 256 and size % 4 == 0 else 1
+        if f == 1:
+            return np.asarray(self.fs.poisson_blend(base, guide, mask, valid))
+        if not hasattr(self, "_small"):
+            ys, xs = np.nonzero(mask)
+            pad = 4 * f
+            y0 = max(0, (ys.min() - pad) // f * f)
+            x0 = max(0, (xs.min() - pad) // f * f)
+            y1 = min(size, -(-(ys.max() + 1 + pad) // f) * f)
+            x1 = min(size, -(-(xs.max() + 1 + pad) // f) * f)
+            box = (slice(y0, y1), slice(x0, x1))
+            ny, nx = (y1 - y0) // f, (x1 - x0) // f
+            m = mask[box]
+            # h's boundary values base - guide exist where the face texture does (the face
+            # raster): each coarse cell averages its texels there; cells without any are left
+            # out of the solve
+            w = np.asarray(self.face_raster.inside)[box].astype(np.float32)
+            cnt = w.reshape(ny, f, nx, f).sum(axis=(1, 3))
+            self._small = (box, ny, nx, m, m.reshape(ny, f, nx, f).all(axis=(1, 3)),
+                           (cnt > 0) & valid[box].reshape(ny, f, nx, f).any(axis=(1, 3)),
+                           w[..., None], np.maximum(cnt, 1.0)[..., None])
+        box, ny, nx, m, small_mask, small_valid, w, cnt = self._small
+        b, g = base[box], guide[box]
+        d = (((b - g) * w).reshape(ny, f, nx, f, 3).sum(axis=(1, 3)) / cnt).astype(np.float32)
+        h = np.asarray(self.fs.poisson_blend(np.ascontiguousarray(d), np.zeros_like(d),
+                                             small_mask, small_valid))
+        h_full = _upsample_rect(h, f)
+        b[m] = g[m] + h_full[m]
+        return base
+
+    def make(self, face_texture: np.ndarray, subject: int, cartoon_weight: float | None = None):
+        """The head texture (size x size x 3 float32) and what was done."""
+        face_tex = np.ascontiguousarray(face_texture, np.float32)
+        guide = np.asarray(self.fs.resample_texture(face_tex, self.rec.uv, self._tri32,
+                                                    self.face_raster, 0.0))
+        skin = self.skin(subject)
+        if not hasattr(self, "_band_idx"):
+            self._band_idx = np.flatnonzero(self.band.ravel())
+        f_mean = guide.reshape(-1, 3)[self._band_idx].mean(axis=0)
+        s_mean = np.maximum(skin.reshape(-1, 3)[self._band_idx].mean(axis=0), 1e-4)
+        base = skin * (f_mean / s_mean).astype(np.float32)[None, None, :]
+        info = {"skin_subject": self.rec.bundle.train_subjects[subject]["subject_id"],
+                "tint": [round(float(x), 4) for x in f_mean / s_mean]}
+        if cartoon_weight is not None:
+            # The cartoon's colour over the whole head: its mean, the skin's detail kept by
+            # (1 - weight) as in Eq. 5's blend.
+            k = 1.0 - float(cartoon_weight)
+            base = f_mean[None, None, :] + k * (base - f_mean[None, None, :])
+            info["cartoon_detail"] = round(k, 4)
+        np.clip(base, 0.0, 1.0, out=base)
+        out = self._blend(base, guide)
+        info["skin_rgb"] = [round(float(x), 4) for x in f_mean]
+        return np.clip(out, 0.0, 1.0, out=out), info
+
+
+# ============================================================================================
+# The pipeline's head step
+# ============================================================================================
+
+def head_model(rec) -> HeadModel:
+    """The Reconstructor's head model (loaded and validated on first use)."""
+    hm = getattr(rec, "_head_model", None)
+    if hm is None:
+        hm = HeadModel(rec.bundle, len(rec.mean))
+        # the template's body-layout UVs (per template vertex), from the head's own UVs
+        quv = hm.a["quad_uv"]
+        q = hm.a["quads"]
+        is_face = np.zeros(hm.n_head, bool)
+        is_face[hm.face_index] = True
+        fq = is_face[q].all(axis=1)     # the face's own quads: one body UV per face vertex
+        per_vertex = np.zeros((hm.n_head, 2))
+        per_vertex[q[fq].ravel()] = hm.a["uv"][quv[fq].ravel()]
+        hm.x0_face_body_uv = np.ascontiguousarray(per_vertex[hm.face_index], np.float64)
+        rec._head_model = hm
+    return hm
+
+
+def head_texturer(rec, size: int) -> HeadTexturer:
+    cache = getattr(rec, "_head_texturers", None)
+    if cache is None:
+        cache = rec._head_texturers = {}
+    if size not in cache:
+        cache[size] = HeadTexturer(rec, head_model(rec), size)
+    return cache[size]
+
+
+def expression_table(rec):
+    """The bundle's expression table on the head's vertices (loaded on first use)."""
+    tab = getattr(rec, "_expression_table", None)
+    if tab is None:
+        from . import expressions as _expressions
+
+        hm = head_model(rec)
+        path = rec.bundle.head_files()["expressions"]
+        if not path.is_file():
+            raise HeadAssetsMissing(f"{path}: missing from the model bundle (needed by --output "
+                                    "head)")
+        try:
+            tab = _expressions.load_table(path)
+        except ValueError as exc:
+            raise BundleError(str(exc)) from None
+        if not np.array_equal(np.asarray(tab.hm08_vertices), hm.a["hm08"]):
+            raise BundleError(f"{path}: its rows are not the head's vertices (rebuild the bundle)")
+        rec._expression_table = tab
+    return tab
+
+
+@dataclass
+class HeadOutput:
+    head: Head
+    parts: dict                   # kind -> Part
+    texture: np.ndarray | None
+    expression_names: list
+    expression_deltas: np.ndarray  # [E, #H, 3] float32 mm
+    report: dict
+
+
+def make_head(rec, face_vertices, iris: str, eyebrows: str, face_texture=None,
+              texture_subject: int | None = None, cartoon_weight: float | None = None,
+              skin_rgb=None, timings: dict | None = None) -> HeadOutput:
+    """The head output for a reconstructed face (the pipeline's head step)."""
+    timings = timings if timings is not None else {}
+    t0 = time.perf_counter()
+    hm = head_model(rec)
+    head = hm.solve(face_vertices)
+    t1 = time.perf_counter()
+    timings["head_geometry"] = round((t1 - t0) * 1000.0, 3)
+    tex, tinfo = None, None
+    if face_texture is not None:
+        tx = head_texturer(rec, face_texture.shape[0])
+        tex, tinfo = tx.make(face_texture, int(texture_subject or 0), cartoon_weight)
+        skin_rgb = tinfo["skin_rgb"]
+    t2 = time.perf_counter()
+    timings["head_texture"] = round((t2 - t1) * 1000.0, 3)
+    brow = brow_tint(skin_rgb if skin_rgb is not None else (0.6, 0.45, 0.35))
+    parts = {
+        "eyes": hm.part(head, "eyes", "HighPolyEyes", f"{iris}_eye.png", alpha=True),
+        "eyebrows": hm.part(head, "eyebrows", f"eyebrow{eyebrows}", f"eyebrow{eyebrows}.png",
+                            alpha=True, tint=brow),
+        "eyelashes": hm.part(head, "eyelashes", "Eyelashes01", "eyelashes01.png", alpha=True),
+        "teeth": hm.part(head, "teeth", "Teeth_Base", "teeth.png"),
+        "tongue": hm.part(head, "tongue", "tongue01", "tongue01_diffuse.png"),
+    }
+    t3 = time.perf_counter()
+    timings["head_parts"] = round((t3 - t2) * 1000.0, 3)
+    from . import expressions as _expressions
+
+    tab = expression_table(rec)
+    deltas = _expressions.for_face(tab, None, head.all_vertices)[:, :hm.n_head]
+    timings["expressions"] = round((time.perf_counter() - t3) * 1000.0, 3)
+    seam = hm.seam(face_vertices, head)
+    report = {"hm08_vertices": [int(i) for i in head.hm08_vertices],
+              "vertices": int(hm.n_head), "quads": int(len(head.quads)),
+              "units": "mm", "frame": "model: +Y up, the face looks toward +Z",
+              "neck_cut_dm": NECK_CUT_DM, "iris": iris, "eyebrows": eyebrows,
+              "eyebrow_rgb": list(brow),
+              "border_residual_rms_mm": head.info["border_residual_rms_mm"],
+              "seam_max_deg": round(seam["outer_max_deg"], 3),
+              "seam_mean_deg": round(seam["outer_mean_deg"], 3),
+              "expressions": len(tab.names)}
+    if tinfo is not None:
+        report["texture"] = tinfo
+    return HeadOutput(head, parts, tex, list(tab.names), deltas, report)
+
+
+def head_files(out: HeadOutput) -> dict:
+    """The head's output files (name -> text or writer), INTERFACE.md's --output head."""
+    from . import expressions as _expressions
+    from . import images as _images
+
+    files: dict = {}
+    if out.texture is not None:
+        files["head_texture.png"] = lambda path, img=out.texture: _images.write_image(img, path)
+        files["head.mtl"] = ("newmtl facesketch_head\nKa 1 1 1\nKd 1 1 1\nKs 0.05 0.05 0.05\n"
+                             "Ns 10\nillum 2\nmap_Kd head_texture.png\n")
+        files["head.obj"] = head_obj_text(out.head, "head.mtl")
+    else:
+        files["head.mtl"] = "newmtl facesketch_head\nKa 1 1 1\nKd 0.8 0.65 0.55\nillum 2\n"
+        files["head.obj"] = head_obj_text(out.head, "head.mtl")
+    for kind, part in out.parts.items():
+        tex_name = part.texture.name
+        files[f"parts/{kind}.obj"] = part_obj_text(part, f"{kind}.mtl")
+        files[f"parts/{kind}.mtl"] = part_mtl_text(part, tex_name)
+        if part.tint is None:
+            files[f"parts/{tex_name}"] = part.texture.read_bytes()
+        else:
+            # the brow card's colour: its PNG's alpha with the tint as colour (importers take
+            # map_Kd's colour and ignore Kd), written at the card's own size
+            def tinted(path, src=part.texture, tint=part.tint):
+                img = _images.read_image(src)
+                if img.ndim != 3 or img.shape[2] != 4:
+                    raise BundleError(f"{src}: the eyebrow card needs an alpha channel")
+                img = np.array(img, np.float32)
+                img[..., :3] = np.asarray(tint, np.float32)
+                _images.write_image(img, path)
+            files[f"parts/{tex_name}"] = tinted
+    files["expressions.npz"] = (lambda path, n=out.expression_names, d=out.expression_deltas:
+                                _expressions.write_npz(path, n, d))
+    return files
