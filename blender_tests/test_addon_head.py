@@ -236,6 +236,49 @@ head.data.shape_keys.key_blocks["jawOpen"].data.foreach_get("co", jaw_key2)
 drop = (h1.ravel() - jaw_key2).reshape(-1, 3)[hv("outline_7"), 2] * 1000.0  # Blender z is up
 c.check(drop >= 8.0, f"after the drag jawOpen lowers the chin by {drop:.1f} mm only")
 evaluated_mm(head)
+
+# ---- a drag end that picks other training faces: the head's texture follows the face's (the
+# same background job, texture_job; at once in background mode), as make_head makes it
+HEAD_IMAGE = "FaceSketch Head Texture"
+head_px0 = ops.image_to_array(bpy.data.images[HEAD_IMAGE])
+key0 = sess.face_texture_key
+synth = rec.texture_synthesizer(bpy.data.images[HEAD_IMAGE].size[0])
+st = ops.settings_of(scene)
+tone = next((t for t in range(10) if t != s.skin_tone and core.session.texture_key(
+    synth.size, synth.search(sess.last_solve.landmarks3d, st.gender, st.ethnicity, t)) != key0),
+    None)
+c.check(tone is not None, "no skin tone picks other texture faces (the check needs one)")
+s.skin_tone = tone if tone is not None else s.skin_tone
+empties[i].location.x -= 0.001
+bpy.context.view_layer.update()
+if not sess.throttle.pending:
+    handlers.landmarks_changed(scene)
+sess.throttle.last_run = -1e9
+handlers.live_step()
+sess.throttle.last_change = -1e9  # the drag ends
+handlers.live_step()
+c.check(sess.job is None and sess.face_texture_key != key0,
+        f"the drag end did not rebuild the face texture ({sess.face_texture_key} vs {key0})")
+him = bpy.data.images.get(HEAD_IMAGE)
+head_px1 = ops.image_to_array(him)
+moved = float(np.abs(head_px1 - head_px0).max())
+print(f"drag end with other texture faces: the head texture changes by up to {moved:.3f}")
+c.check(moved > 0.02, f"the head texture did not follow the face texture ({moved:.4f})")
+c.check(ops.material_image(head) == him, "the head's material does not show the head texture")
+want, tinfo = core.head.head_texturer(rec, synth.size).make(
+    sess.face_texture, int(core.blender_head.texture_subject(sess.face_texture_key) or 0), None)
+d = float(np.abs(head_px1 - want).max())
+c.check(d <= 1.0 / 255 + 1e-6, f"the head texture is not make_head's for the new face ({d:.4f})")
+if c.check(him.packed_file is not None, "the head texture is not packed after the job"):
+    f = tmp / "head_packed.png"
+    f.write_bytes(bytes(him.packed_file.data))
+    d = float(np.abs(core.images.read_image(f)[..., :3] - head_px1).max())
+    c.check(d <= 1.0 / 255 + 1e-6, f"the head texture's packed copy is not the new one ({d:.4f})")
+bmat = bpy.data.objects["FaceSketch Eyebrows"].data.materials[0]
+bb = next(n for n in ops.node_tree(bmat).nodes if n.type == 'BSDF_PRINCIPLED')
+tint = core.blender_head.srgb_to_linear(core.head.brow_tint(tinfo["skin_rgb"]))
+c.check(np.allclose(tuple(ops.bsdf_input(bb, "Base Color").default_value)[:3], tint, atol=1e-4),
+        "the eyebrows' colour did not follow the head texture's skin colour")
 s.live_update = False
 
 # ---- glTF: the head and its parts, the keys as named morph targets

@@ -11,6 +11,11 @@
 # command line has --cartoon, build/demo/cartoon_<name>/ and build/demo/cartoon_<name>.png for
 # every data/cartoon/<name>/face.obj; then the montage build/demo/result.png (sketch | human |
 # cartoons); with FACESKETCH_DEMO_UPDATE_DOCS=1 it is also copied to docs/demo.png.
+# When reconstruct has --output head: build/demo/head/ (the head output) and the head avatar's
+# Cycles renders (tools/blender/render_head.py: front, 3/4, the smile, blink and jawOpen
+# expressions from expressions.npz) plus the cartoon heads (build/demo/head_cartoon_<name>/, at
+# most two), combined into build/demo/head.png (docs/head.png with FACESKETCH_DEMO_UPDATE_DOCS=1;
+# FACESKETCH_DEMO_HEAD=0 skips it; _HEAD_SIZE default 384 px, _HEAD_SAMPLES default 24).
 # Environment: BLENDER (default /usr/bin/blender), FACESKETCH_DEMO_OUT (default build/demo),
 # FACESKETCH_DEMO_SAMPLES (default 16).
 set -euo pipefail
@@ -122,6 +127,77 @@ if [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ]; then
   [ "$size" -le 500000 ] || echo "demo.sh: warning: docs/demo.png is $size bytes (> 500 KB)" >&2
 fi
 
+# ---- the head avatar (--output head): head + eyes, brows, lashes, teeth, tongue, 3 expressions
+# and the cartoon heads, in one picture build/demo/head.png (docs/head.png on request)
+head_png=""
+if [ "${FACESKETCH_DEMO_HEAD:-1}" = 1 ] &&
+   tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--output'; then
+  head_size="${FACESKETCH_DEMO_HEAD_SIZE:-384}"
+  head_samples="${FACESKETCH_DEMO_HEAD_SAMPLES:-24}"
+  render_head() {  # DIR PREFIX VIEWS
+    "$blender" --background --factory-startup --python-exit-code 1 \
+      --python tools/blender/render_head.py -- \
+      --dir "$1" --out "$2" --views "$3" --size "$head_size" --samples "$head_samples" \
+      > "$out/blender_head.log" 2>&1 || {
+        cat "$out/blender_head.log" >&2; echo "demo.sh: head render of $1 failed" >&2; exit 1; }
+    grep '^render_head:' "$out/blender_head.log" || true
+  }
+  echo "demo.sh: reconstructing the head (--output head)"
+  tools/facesketch reconstruct "$landmarks" --out "$out/head" --output head \
+    --gender "$gender" --ethnicity "$ethnicity"
+  render_head "$out/head" "$out/head" front,three_quarter,smile,blink,jawOpen
+  hpanels=("$out/sketch_head.png" "$out/head_front.png" "$out/head_three_quarter.png")
+  hlabels=("$sketch_label" "head, front" "head, 3/4")
+  epanels=("$out/head_smile.png" "$out/head_blink.png" "$out/head_jawOpen.png")
+  elabels=("smile" "blink" "jaw open")
+  convert "$out/sketch_512.png" -resize "${head_size}x${head_size}" "$out/sketch_head.png"
+  if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; then
+    # one cartoon head per row (the goblin's and the toon's, or what data/cartoon holds)
+    shopt -s nullglob
+    k=0
+    for cs in data/cartoon/*/face.obj; do
+      [ "$k" -lt 2 ] || break
+      name="$(basename "$(dirname "$cs")")"
+      echo "demo.sh: cartoon head '$name'"
+      tools/facesketch reconstruct "$landmarks" --out "$out/head_cartoon_$name" --output head \
+        --gender "$gender" --ethnicity "$ethnicity" \
+        --cartoon "$cs" --cartoon-mode blend --cartoon-weight 0.6 --cartoon-color hsv
+      render_head "$out/head_cartoon_$name" "$out/head_cartoon_$name" three_quarter
+      if [ "$k" = 0 ]; then
+        hpanels+=("$out/head_cartoon_${name}_three_quarter.png"); hlabels+=("cartoon head: $name")
+      else
+        epanels+=("$out/head_cartoon_${name}_three_quarter.png"); elabels+=("cartoon head: $name")
+      fi
+      k=$((k + 1))
+    done
+    shopt -u nullglob
+  fi
+  args=(-pointsize 20 "${fontarg[@]}")
+  for i in "${!hpanels[@]}"; do args+=(-label "${hlabels[$i]}" "${hpanels[$i]}"); done
+  # the second row: the expressions (and the second cartoon head)
+  for i in "${!epanels[@]}"; do args+=(-label "${elabels[$i]}" "${epanels[$i]}"); done
+  cols=$(( ${#hpanels[@]} > ${#epanels[@]} ? ${#hpanels[@]} : ${#epanels[@]} ))
+  montage "${args[@]}" -tile "${cols}x2" -geometry "${head_size}x${head_size}+6+6" \
+    -background white "$out/head_full.png"
+  convert "$out/head_full.png" -resize '1400x>' -strip "$out/head.png"
+  convert "$out/head.png" -colors 256 -strip "PNG8:$out/head_pal.png"
+  if [ "$(stat -c %s "$out/head_pal.png")" -lt "$(stat -c %s "$out/head.png")" ] &&
+     [ "$(stat -c %s "$out/head.png")" -gt 500000 ]; then
+    mv "$out/head_pal.png" "$out/head.png"
+  else
+    rm -f "$out/head_pal.png"
+  fi
+  rm -f "$out/head_full.png" "$out/sketch_head.png" "$out/blender_head.log"
+  head_png="$out/head.png"
+  if [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ]; then
+    cp "$out/head.png" docs/head.png
+    size=$(stat -c %s docs/head.png)
+    [ "$size" -le 500000 ] || echo "demo.sh: warning: docs/head.png is $size bytes (> 500 KB)" >&2
+  fi
+else
+  echo "demo.sh: no head output (--output head) in this build, or FACESKETCH_DEMO_HEAD=0: no head.png"
+fi
+
 echo "demo.sh: outputs"
 [ "$landmarks" = "$example/sketch_landmarks.json" ] || echo "  $landmarks"
 echo "  $out/human/ (face.obj, face.mtl, face_texture.png, landmarks3d.json, report.json)"
@@ -129,3 +205,8 @@ for p in "${panels[@]}"; do echo "  $p"; done
 for d in "$out"/cartoon_*/; do if [ -d "$d" ]; then echo "  ${d%/}"; fi; done
 echo "  $out/result.png"
 [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ] && echo "  $repo/docs/demo.png" || true
+if [ -n "$head_png" ]; then
+  echo "  $out/head/ (head.obj + head_texture.png, parts/, expressions.npz, face.obj, report.json)"
+  echo "  $head_png"
+  [ "${FACESKETCH_DEMO_UPDATE_DOCS:-0}" = 1 ] && echo "  $repo/docs/head.png" || true
+fi

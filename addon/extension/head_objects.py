@@ -9,7 +9,9 @@ them) and only the keys in use (value != 0) are rewritten, the others when the d
 all the deltas are recomputed for the new head (``refresh_keys``; also before a save).
 """
 
+import tempfile
 import time
+from pathlib import Path
 
 import bpy
 import numpy as np
@@ -68,24 +70,6 @@ def remove_object(obj) -> None:
         bpy.data.meshes.remove(data)
 
 
-def build_poly_mesh(name, arrays):
-    co, loops, starts, totals, uvs = arrays
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(co) // 3)
-    mesh.vertices.foreach_set("co", co)
-    mesh.loops.add(len(loops))
-    mesh.loops.foreach_set("vertex_index", loops)
-    mesh.polygons.add(len(starts))
-    mesh.polygons.foreach_set("loop_start", starts)
-    if ops.LOOP_TOTAL_WRITABLE:
-        mesh.polygons.foreach_set("loop_total", totals)
-    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uvs)
-    mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), bool))
-    mesh.update(calc_edges=True)
-    mesh.validate(verbose=False)
-    return mesh
-
-
 def mesh_object(scene, name, arrays):
     """The named mesh object with this topology (made, or its vertices updated)."""
     co, _loops, starts, _totals, _uvs = arrays
@@ -95,7 +79,7 @@ def mesh_object(scene, name, arrays):
         remove_object(obj)
         obj = None
     if obj is None:
-        obj = bpy.data.objects.new(name, build_poly_mesh(name, arrays))
+        obj = bpy.data.objects.new(name, ops.mesh_from_arrays(name, arrays))
     else:
         set_co(obj.data, co)
     if obj.name not in scene.collection.objects:
@@ -135,6 +119,20 @@ def file_image(name, path):
         raise ops.FaceSketchError(f"{path}: cannot be read as an image ({exc})") from None
     im.name = name
     im.pack()
+    return im
+
+
+def brow_image(name, part):
+    """The eyebrow card as head.brow_texture makes it (alpha x BROW_ALPHA_GAIN, the tint as
+    colour; the material takes its colour from the tint) as a packed image ``name``."""
+    from facesketch.core import head as _head
+    from facesketch.core import png as _png
+
+    data = _png.encode_png(_head.brow_texture(part.texture, part.tint))
+    with tempfile.TemporaryDirectory(prefix="facesketch-") as tmp:
+        path = Path(tmp) / Path(str(part.texture)).name
+        path.write_bytes(data)
+        im = file_image(name, path)
     return im
 
 
@@ -267,7 +265,10 @@ def build(context, rec, face_obj, texture_key=None):
     for kind, part in out.parts.items():
         name = bh.PART_OBJECTS[kind]
         pobj = mesh_object(scene, name, bh.part_arrays(part))
-        image = file_image(name + " Texture", part.texture)
+        if kind == "eyebrows":  # the card with its alpha boosted, as the CLI writes it
+            image = brow_image(name + " Texture", part)
+        else:
+            image = file_image(name + " Texture", part.texture)
         set_material(pobj, part_material(name, image, kind, part.alpha, part.tint))
         pobj.parent = obj
         pobj.matrix_parent_inverse = Matrix.Identity(4)
@@ -304,7 +305,7 @@ def live_update(rec, face_obj, vertices_mm):
     from facesketch.core import head as _head
 
     hm = _head.head_model(rec)
-    head = hm.solve(vertices_mm)
+    head = hm.solve(vertices_mm, info=False)
     co = bh.blender_co(head.vertices)
     if len(co) != 3 * len(obj.data.vertices):
         return None
@@ -327,6 +328,7 @@ def live_update(rec, face_obj, vertices_mm):
     obj.matrix_world = face_obj.matrix_world.copy()
     t2 = time.perf_counter()
     objects = bpy.data.objects
+    children, sources = {}, {}
     for name in bh.PART_OBJECTS.values():  # by name: Object.children scans every object
         child = objects.get(name)
         if child is None or child.type != 'MESH' or child.parent != obj:
@@ -336,11 +338,14 @@ def live_update(rec, face_obj, vertices_mm):
             if "fs_proxy" not in child:
                 continue
             src = _PARTS[name] = (child.get("fs_part", ""), child["fs_proxy"], child["fs_texture"])
-        part = hm.part(head, *src)
-        pco = bh.blender_co(part.vertices)
-        if len(pco) == 3 * len(child.data.vertices):
-            set_positions(child.data, pco)
-            child.data.update_tag()
+        children[name], sources[name] = child, src[1]
+    if sources:  # all the parts' proxy rules in one batched product
+        for name, v in hm.parts_vertices(head, sources).items():
+            child = children[name]
+            pco = bh.blender_co(v)
+            if len(pco) == 3 * len(child.data.vertices):
+                set_positions(child.data, pco)
+                child.data.update_tag()
     t3 = time.perf_counter()
     LAST.update(solve=(t1 - t0) * 1e3, keys=(t2 - t1) * 1e3, parts=(t3 - t2) * 1e3)
     return (t3 - t0) * 1000.0

@@ -387,7 +387,13 @@ def node_tree(idblock, enable=False):
 
 # ---------------------------------------------------------------- meshes, images, materials
 def build_mesh(name, vertices_mm, triangles, uv):
-    co, loops, starts, totals, uvs = bl.mesh_arrays(vertices_mm, triangles, uv)
+    return mesh_from_arrays(name, bl.mesh_arrays(vertices_mm, triangles, uv))
+
+
+def mesh_from_arrays(name, arrays):
+    """A new mesh from bl.mesh_arrays-style arrays (co, loops, loop starts, loop totals, uvs;
+    polygons of any size), smooth-shaded, with one UV layer."""
+    co, loops, starts, totals, uvs = arrays
     mesh = bpy.data.meshes.new(name)
     mesh.vertices.add(len(co) // 3)
     mesh.vertices.foreach_set("co", co)
@@ -397,8 +403,7 @@ def build_mesh(name, vertices_mm, triangles, uv):
     mesh.polygons.foreach_set("loop_start", starts)
     if LOOP_TOTAL_WRITABLE:  # Blender < 3.6; later versions derive it from loop_start
         mesh.polygons.foreach_set("loop_total", totals)
-    layer = mesh.uv_layers.new(name="UVMap")
-    layer.data.foreach_set("uv", uvs)
+    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uvs)
     mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), bool))
     mesh.update(calc_edges=True)
     mesh.validate(verbose=False)
@@ -406,7 +411,9 @@ def build_mesh(name, vertices_mm, triangles, uv):
 
 
 def set_mesh_vertices(mesh, vertices_mm) -> None:
-    mesh.vertices.foreach_set("co", bl.model_to_blender(vertices_mm).astype(np.float32).ravel())
+    from .head_objects import set_positions  # the fast path through the position attribute
+
+    set_positions(mesh, bl.model_to_blender(vertices_mm).astype(np.float32).ravel())
     mesh.update()
 
 

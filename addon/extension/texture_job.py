@@ -6,11 +6,13 @@ current texture has, synthesises the new texture in a background thread
 (``session.TextureJob``: numpy and the native Poisson solver, which releases the GIL; no bpy in
 the thread). Until it is done the face keeps its current texture: it is in the same UV layout,
 so it is the preview. With *Cartoon follows* the cartoon's surface is re-solved on the main
-thread at once (~30 ms) and its texture joins the job. ``poll`` (each timer tick) shows
-progress once the job runs longer than FEEDBACK_AFTER, then puts the result into the images,
-one step per tick: the pixels (~5 ms per image at 1024²), then each image's packed copy in the
-.blend, a PNG the thread encoded (Image.pack(data=...): a copy; Image.pack() would encode it on
-the main thread, ~65 ms at 1024²).
+thread at once (~30 ms) and its texture joins the job. With a head (Output: Head) its texture
+follows the new face texture in the same job (``head.head_texturer(rec, size).make``, as
+``head.make_head`` does; the eyebrows' tint follows its skin colour). ``poll`` (each timer
+tick) shows progress once the job runs longer than FEEDBACK_AFTER, then puts the result into the
+images, one step per tick: the pixels (~5 ms per image at 1024²), then each image's packed copy
+in the .blend, a PNG the thread encoded (Image.pack(data=...): a copy; Image.pack() would encode
+it on the main thread, ~65 ms at 1024²).
 
 Without timers (background mode, bpy as a module) the job is waited for and applied at once
 (``ASYNC`` False); tests set ``ASYNC`` to drive the threaded path by calling ``poll``.
@@ -20,6 +22,7 @@ import bpy
 
 from . import feedback
 from . import operators as ops
+from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
 from facesketch.core import native as _native
 from facesketch.core import png as _png
@@ -35,6 +38,25 @@ FEEDBACK_AFTER = 0.25
 
 FACE_IMAGE = bl.FACE_OBJECT + " Texture"
 CARTOON_IMAGE = bl.CARTOON_OBJECT + " Texture"
+HEAD_IMAGE = bh.HEAD_OBJECT + " Texture"
+#: the object each rebuilt image belongs to
+IMAGE_OBJECT = {FACE_IMAGE: bl.FACE_OBJECT, CARTOON_IMAGE: bl.CARTOON_OBJECT,
+                HEAD_IMAGE: bh.HEAD_OBJECT}
+
+
+def head_texturer(rec, size):
+    """The head's texturer at ``size`` when the scene has a head (Output: Head), else None.
+    Made (or taken from its per-size cache) here, on the main thread."""
+    obj = bpy.data.objects.get(bh.HEAD_OBJECT)
+    if obj is None or obj.type != 'MESH':
+        return None
+    try:
+        from facesketch.core import head as _head
+
+        return _head, _head.head_texturer(rec, size)
+    except Exception as exc:  # noqa: BLE001 - the face's own texture is still rebuilt
+        print(f"FaceSketch: the head texture cannot follow the face: {exc}")
+        return None
 
 
 def cartoon_follows(scene) -> bool:
@@ -71,6 +93,7 @@ def start(ctx, scene, force=False):
             print(f"FaceSketch: the cartoon cannot follow the face: {exc}")
     if not need_human and cartoon is None:
         return None
+    head = head_texturer(rec, synth.size) if need_human else None
     human_now = sess.face_texture
     native = _native.load()
 
@@ -84,7 +107,16 @@ def start(ctx, scene, force=False):
             out[FACE_IMAGE] = (human, bl.image_to_blender_pixels(human),
                                _png.encode_png(human, level=1, native=native),
                                _session.texture_key(synth.size, report["regions"]))
-            job.fraction = 0.35 if cartoon else 0.95
+            job.fraction = 0.35 if cartoon else (0.7 if head else 0.95)
+            if head is not None:
+                job.stage = "head texture"
+                head_mod, tx = head
+                subject = bh.texture_subject(out[FACE_IMAGE][3])
+                htex, tinfo = tx.make(human, int(subject or 0), None)
+                out[HEAD_IMAGE] = (htex, bl.image_to_blender_pixels(htex),
+                                   _png.encode_png(htex, level=1, native=native),
+                                   head_mod.brow_tint(tinfo["skin_rgb"]))
+                job.fraction = 0.45 if cartoon else 0.95
         if cartoon is not None:
             job.stage = "cartoon texture"
             tex = synth.cartoon_texture(human, *cartoon)
@@ -151,7 +183,7 @@ def _steps(result) -> list:
         made = {}
 
         def put(name=name, img=img, flat=flat, key=key, made=made):
-            target = bl.FACE_OBJECT if name == FACE_IMAGE else bl.CARTOON_OBJECT
+            target = IMAGE_OBJECT[name]
             if bpy.data.objects.get(target) is None:  # deleted meanwhile: no orphan image
                 return
             h, w = img.shape[:2]
@@ -161,16 +193,20 @@ def _steps(result) -> list:
             im = ops.image_from_pixels(name, w, h, flat, pack=False, in_place=True)
             if not reuse:  # made anew (another size): give it to the material
                 made["new"] = True
-                if name == FACE_IMAGE:
-                    face = bpy.data.objects.get(bl.FACE_OBJECT)
-                    if face is not None and face.type == 'MESH':
-                        mat = ops.textured_material(bl.FACE_OBJECT, im)
-                        if not face.data.materials:
-                            face.data.materials.append(mat)
+                if name in (FACE_IMAGE, HEAD_IMAGE):
+                    obj = bpy.data.objects.get(target)
+                    if obj is not None and obj.type == 'MESH':
+                        mat = ops.textured_material(target, im)
+                        if not obj.data.materials:
+                            obj.data.materials.append(mat)
+                        elif obj.data.materials[0] != mat:
+                            obj.data.materials[0] = mat
                 else:
                     ops.set_cartoon_texture(bpy.context.scene, None, im)
             if name == FACE_IMAGE:
                 sess.face_texture, sess.face_texture_key = img, key
+            elif name == HEAD_IMAGE:
+                set_brow_tint(key)  # for the head, ``key`` is the eyebrows' tint
 
         def pack(name=name, data=data, made=made):
             im = bpy.data.images.get(name)
@@ -181,6 +217,22 @@ def _steps(result) -> list:
         steps.append(put)
         packs.append(pack)
     return steps + packs
+
+
+def set_brow_tint(tint) -> None:
+    """The eyebrows' colour (sRGB 0..1) on FaceSketch Eyebrows' material (head_objects'
+    part_material: the tint is the Principled BSDF's unlinked base colour)."""
+    obj = bpy.data.objects.get(bh.PART_OBJECTS["eyebrows"])
+    if tint is None or obj is None or obj.type != 'MESH' or not obj.data.materials:
+        return
+    mat = obj.data.materials[0]
+    nt = ops.node_tree(mat) if mat is not None else None
+    bsdf = next((n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'), None) if nt else None
+    if bsdf is None:
+        return
+    base = ops.bsdf_input(bsdf, "Base Color")
+    if not base.is_linked:
+        base.default_value = bh.srgb_to_linear(tint) + (1.0,)
 
 
 def finish_now(ctx=None) -> None:

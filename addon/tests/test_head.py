@@ -162,22 +162,58 @@ def test_neutral_face_gives_the_neutral_head(hm, rec):
     assert not _outer_triangles(hm)[p].any()
 
 
-def test_no_self_intersection_outside_the_face(hm, rec, model_dir):
+@pytest.fixture(scope="module")
+def heldout_recon(rec, model_dir):
+    return _heldout_recon(rec, model_dir)
+
+
+def test_no_self_intersection_outside_the_face(hm, heldout_recon):
     """Skull, ears and neck (every triangle touching the rest of the head outside the eye and
     mouth pockets) never cross anything, on the example and 10 held-out reconstructions.
     (The reconstructed faces' own lip corners can fold; that is the face's, not the head's.)"""
     outer = _outer_triangles(hm)
-    faces = _heldout_recon(rec, model_dir)[:10]
+    faces = heldout_recon[:10]
     for X in faces:
         p = self_intersections(hm.solve(X).vertices, hm.a["triangles"])
         assert not outer[p].any(), f"{outer[p].any(axis=1).sum()} crossings on the outer head"
 
 
-def test_seam_on_the_heldout_faces(hm, rec, model_dir):
-    """The crease the stitching adds at the face's outer border (head.HeadModel.seam)."""
-    vals = [hm.seam(X)["outer_max_deg"] for X in _heldout_recon(rec, model_dir)]
-    assert np.median(vals) <= 5.0, vals
-    assert max(vals) <= 8.0, vals
+def test_seam_on_the_heldout_faces(hm, heldout_recon):
+    """The crease the stitching adds at the face's outer border (head.HeadModel.seam): at most
+    5 degrees on every one of the 30 held-out reconstructions (issue 13's goal). Without the
+    extension (the rest of the head the fitted targets' alone) the same faces crease by far
+    more, so the bound is the extension's doing."""
+    import copy
+
+    vals = [hm.seam(X)["outer_max_deg"] for X in heldout_recon]
+    assert len(vals) == 30 and max(vals) <= 5.0, sorted(vals)[-5:]
+    off = copy.copy(hm)
+    off.ext = np.zeros_like(hm.ext)
+    off.fit_q_fold = hm.fit_q_other        # solve's Q without the folded-in extension
+    vals_off = [off.seam(X)["outer_max_deg"] for X in heldout_recon[:5]]
+    assert min(vals_off) > 5.0, vals_off
+
+
+def test_solve_without_info_and_batched_parts(hm, head_out):
+    """solve(info=False) gives the same head; parts_vertices the same vertices as part();
+    part_sources names what make_head fitted."""
+    from facesketch.core import head
+
+    X = head_out.vertices
+    h, h2 = hm.solve(X), hm.solve(X, info=False)
+    assert np.array_equal(h.all_vertices, h2.all_vertices) and h2.info == {}
+    assert "border_residual_rms_mm" in h.info
+    src = head.part_sources("green", "006")
+    assert tuple(src) == head.PARTS
+    for kind, part in head_out.head.parts.items():
+        assert (part.name, part.texture.name) == src[kind]
+    pv = hm.parts_vertices(h, src)
+    for kind, (proxy, tex) in src.items():
+        assert np.allclose(pv[kind], hm.part(h, kind, proxy, tex).vertices, atol=1e-9)
+    one = hm.parts_vertices(h, {"teeth": "Teeth_Base"})
+    assert np.allclose(one["teeth"], pv["teeth"], atol=1e-9)
+    with pytest.raises(ValueError, match="red"):
+        head.part_sources("red", "001")
 
 
 # ---------------------------------------------------------------- parts
@@ -228,6 +264,25 @@ def test_output_files(head_out, tmp_path):
     assert rep["head"]["eyebrows"] == "006" and rep["head"]["iris"] == "green"
     n_v = sum(1 for ln in (tmp_path / "head.obj").read_text().splitlines() if ln.startswith("v "))
     assert n_v == 4278
+
+
+def test_eyebrow_texture_is_dark_and_opaque_enough(head_out, tmp_path):
+    """The written brow card: its colour the tint (skin x BROW_DARKEN), its alpha the card's
+    times BROW_ALPHA_GAIN clipped at 1, so the hairs read as brows (median alpha >= 0.6)."""
+    from facesketch.core import head, images, pipeline
+
+    pipeline.write(head_out, tmp_path, {"format": "facesketch.report", "version": 1})
+    part = head_out.head.parts["eyebrows"]
+    src = np.asarray(images.read_image(part.texture), np.float32)
+    out = np.asarray(images.read_image(tmp_path / "parts" / part.texture.name), np.float32)
+    want = np.minimum(src[..., 3] * head.BROW_ALPHA_GAIN, 1.0)
+    assert np.abs(out[..., 3] - want).max() <= 1.5 / 255
+    hair = src[..., 3] > 0.02
+    assert np.median(out[..., 3][hair]) >= 0.6
+    assert np.abs(out[..., :3][hair] - np.asarray(part.tint)).max() <= 1.5 / 255
+    skin = np.asarray(head_out.report["head"]["texture"]["skin_rgb"])
+    assert np.allclose(part.tint, np.round(skin * head.BROW_DARKEN, 4), atol=1e-4)
+    assert max(part.tint) < 0.3
 
 
 def test_head_texture_is_seamless(rec, head_out):

@@ -16,7 +16,7 @@
 #include "facesketch/io/array_archive.h"
 #include "facesketch/landmarks/landmark_detector.h"
 #include "facesketch/prior/eigen_surfaces.h"
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 
 using namespace facesketch;
 

@@ -16,8 +16,8 @@
 #include "archive_bytes.h"
 #include "facesketch/io/array_archive.h"
 #include "facesketch/io/png_filter.h"
-#include "facesketch/prior/build_statistical_model.h"
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 #include "fuzz_inputs.h"
 #include "test_models.h"
 

@@ -22,8 +22,8 @@
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
 #include "facesketch/landmarks/landmark_detector.h"
-#include "facesketch/prior/model_validation.h"
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/model_validation.h"
+#include "facesketch/model/statistical_model.h"
 #include "test_models.h"
 
 using namespace facesketch;

@@ -9,8 +9,8 @@
 #include <string>
 
 #include "facesketch/landmarks/active_shape_model.h"
-#include "facesketch/prior/build_statistical_model.h"
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 #include "test_support.h"
 
 namespace facesketch::test {

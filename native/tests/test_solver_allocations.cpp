@@ -23,7 +23,7 @@
 #include <vector>
 
 #include "facesketch/landmarks/landmark_estimator.h"
-#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/prior/pca.h"

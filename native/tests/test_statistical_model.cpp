@@ -9,7 +9,7 @@
 
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
-#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/surface/deformation_gradient_solver.h"

@@ -3,7 +3,7 @@
 
 #include <Eigen/Geometry>
 
-#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/surface/linear_landmark_fit.h"

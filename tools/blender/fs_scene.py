@@ -83,3 +83,18 @@ def import_obj(path, validate=True):
     me.polygons.foreach_set("use_smooth", [True] * len(me.polygons))
     me.update()
     return obj
+
+
+def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
+    """An area light at ``location`` aimed at ``target`` (a mathutils Vector)."""
+    from mathutils import Vector
+
+    data = bpy.data.lights.new(name, "AREA")
+    data.energy = energy
+    data.size = size
+    data.color = color
+    lamp = bpy.data.objects.new(name, data)
+    scene.collection.objects.link(lamp)
+    lamp.location = location
+    lamp.rotation_euler = (target - Vector(location)).to_track_quat("-Z", "Y").to_euler()
+    return lamp

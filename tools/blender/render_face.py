@@ -19,8 +19,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
-from fs_scene import (bsdf_input, clear_scene, import_obj, node_tree, principled,  # noqa: E402
-                      set_subsurface)
+from fs_scene import (area_light, bsdf_input, clear_scene, import_obj, node_tree,  # noqa: E402
+                      principled, set_subsurface)
 from mathutils import Vector  # noqa: E402
 
 #: Subsurface radius scale of the skin (m): red scatters ~4 mm, green and blue less.
@@ -124,18 +124,6 @@ def import_face(path):
         obj.data.materials.clear()
         obj.data.materials.append(mat)
     return obj, mat, how
-
-
-def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
-    data = bpy.data.lights.new(name, "AREA")
-    data.energy = energy
-    data.size = size
-    data.color = color
-    lamp = bpy.data.objects.new(name, data)
-    scene.collection.objects.link(lamp)
-    lamp.location = location
-    lamp.rotation_euler = (target - Vector(location)).to_track_quat("-Z", "Y").to_euler()
-    return lamp
 
 
 def main():

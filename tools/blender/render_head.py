@@ -33,8 +33,8 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-from fs_scene import MM, bsdf_input, clear_scene, import_obj, node_tree, principled  # noqa: E402
-from fs_scene import set_subsurface  # noqa: E402
+from fs_scene import MM, bsdf_input, clear_scene, node_tree, principled  # noqa: E402
+from fs_scene import area_light, set_subsurface  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 #: the expressions of the expression views (ARKit names at weight 1)
@@ -146,18 +146,22 @@ def material(name, tex_path, alpha, shading, skin, subsurface):
 
 
 def import_part(path, name):
-    """Import one OBJ (the scene holds no other mesh at that moment) and name it."""
-    before = set(bpy.context.scene.objects)
-    for o in before:
-        o.select_set(False)
-    # hide the meshes already imported, so import_obj sees only the new one
-    hidden = [o for o in before if o.type == "MESH"]
-    for o in hidden:
-        bpy.context.scene.collection.objects.unlink(o) if o.name in \
-            bpy.context.scene.collection.objects else None
-    obj = import_obj(path, validate=False)
-    for o in hidden:
-        bpy.context.scene.collection.objects.link(o)
+    """Import one OBJ as fs_scene.import_obj does (transform baked, smooth) beside the meshes
+    already imported, and name it."""
+    before = set(bpy.data.objects)
+    bpy.ops.wm.obj_import(filepath=path, forward_axis="NEGATIVE_Z", up_axis="Y",
+                          global_scale=MM, validate_meshes=False)
+    new = [o for o in bpy.data.objects if o not in before and o.type == "MESH"]
+    if len(new) != 1:
+        raise RuntimeError(f"{path}: expected one mesh object, got {len(new)}")
+    obj = new[0]
+    for o in bpy.context.scene.objects:
+        o.select_set(o == obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
+    me = obj.data
+    me.polygons.foreach_set("use_smooth", [True] * len(me.polygons))
+    me.update()
     obj.name = name
     return obj
 
@@ -170,18 +174,6 @@ def add_keys(obj, names, deltas_b, basis_b):
         kb.data.foreach_set("co", (basis_b + d).astype(np.float32).ravel())
         kb.value = 0.0
     obj.data.update()
-
-
-def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
-    data = bpy.data.lights.new(name, "AREA")
-    data.energy = energy
-    data.size = size
-    data.color = color
-    lamp = bpy.data.objects.new(name, data)
-    scene.collection.objects.link(lamp)
-    lamp.location = location
-    lamp.rotation_euler = (target - Vector(location)).to_track_quat("-Z", "Y").to_euler()
-    return lamp
 
 
 def main():
@@ -260,14 +252,16 @@ def main():
     r.resolution_x = r.resolution_y = a.size
     r.resolution_percentage = 100
     r.film_transparent = False
-    transforms = [e.identifier for e in
-                  scene.view_settings.bl_rna.properties["view_transform"].enum_items]
-    scene.view_settings.view_transform = "Filmic" if "Filmic" in transforms else "AgX"
-    try:
-        scene.view_settings.look = "Medium Contrast" if "Filmic" in transforms else \
-            "AgX - Medium Contrast"
-    except TypeError:
-        pass
+    for transform, look in (("Filmic", "Medium Contrast"), ("AgX", "AgX - Medium Contrast")):
+        try:  # Filmic (Blender < 4.0, and 4.x's legacy name) or AgX
+            scene.view_settings.view_transform = transform
+        except TypeError:
+            continue
+        try:
+            scene.view_settings.look = look
+        except TypeError:
+            pass
+        break
     im = r.image_settings
     im.file_format = "PNG"
     im.color_mode = "RGB"
@@ -333,11 +327,11 @@ def main():
                                   -math.cos(ang) * math.cos(math.radians(elev)),
                                   math.sin(math.radians(elev)))) * rr
 
-        lights = [area_light(scene, "key", 90.0, 0.7, around(-40, 30, 1.0), look,
+        lights = [area_light(scene, "key", 50.0, 0.7, around(-40, 30, 1.0), look,
                              (1.0, 0.97, 0.92)),
-                  area_light(scene, "fill", 35.0, 1.0, around(50, 5, 1.0), look,
+                  area_light(scene, "fill", 18.0, 1.0, around(50, 5, 1.0), look,
                              (0.92, 0.96, 1.0)),
-                  area_light(scene, "rim", 60.0, 0.5, look + Vector((0.0, 0.8, 0.5)), look)]
+                  area_light(scene, "rim", 35.0, 0.5, look + Vector((0.0, 0.8, 0.5)), look)]
         r.filepath = f"{out_prefix}_{view}.png"
         ts = time.perf_counter()
         bpy.ops.render.render(write_still=True)

@@ -141,7 +141,7 @@ def _head_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
     except ValueError as exc:
         print(f"bench: no head rows ({exc})")
         return []
-    face = np.asarray(rec.surface(lm3, "meshik", settings))
+    face = np.asarray(rec.surface(lm3, "meshik", settings)[0])
     synth = rec.texture_synthesizer(1024)
     img, _ = synth.synthesize(lm3, settings.gender, settings.ethnicity, settings.skin_tone)
     hm.solve(face)

@@ -11,7 +11,8 @@ teeth/tongue proxies sit in them. Given the reconstructed face X (template order
    linearised rotation) are fitted to X - X0 on the face by ridge-regularised least squares;
 2. every head and helper vertex gets the fitted targets' shape;
 3. the face keeps X exactly, and the residual X - fit on the face's outer rings is carried over
-   the rest of the head by a biharmonic extension (zero at the neck cut), so the seam is smooth;
+   the rest of the head by a biharmonic extension (zero at the neck cut) with a C1 term at the
+   border (:data:`SEAM_WEIGHT`, :func:`_seam_operator`), so the seam is smooth;
 4. the helper geometry the proxies hang on (helper-l/r-eye, eyelashes, teeth, tongue) follows
    rigidly (eyes, teeth, tongue: the mean residual around them) or locally (eyelashes).
 
@@ -21,7 +22,9 @@ dense matrices in the model bundle; at run time a head is three matrix products 
 Parts. MakeHuman's proxy rule (``<name>.fit.json``): vertex[i] = sum_k w[i][k] *
 base[ref[i][k]] + offsets[i] on the morphed hm08 mesh. Eyes: HighPolyEyes with one of the nine
 iris textures (:data:`IRISES`). Eyebrows: 001, 006 or 010, alpha cards whose colour is the
-skin tone darkened (:func:`brow_tint`). Eyelashes 01, teeth, tongue.
+skin tone darkened (:func:`brow_tint`) and whose alpha is boosted (:func:`brow_texture`).
+Eyelashes 01, teeth, tongue. :func:`part_sources` names the proxies and textures for a choice
+of iris and brows; :meth:`HeadModel.parts_vertices` fits several parts in one go.
 
 Texture (:class:`HeadTexturer`). The MakeHuman skin of the face texture's base subject (the
 same skins, age blend and tone the face texture comes from), in hm08's body UV layout at the
@@ -65,8 +68,12 @@ EXTENSION_RINGS = 2
 #: The Laplacian of the biharmonic extension: "cotan" (reproduces linear fields on the irregular
 #: mesh, so the residual's slope carries across the border) or "uniform".
 LAPLACIAN = "cotan"
+#: Weight of the seam term added to the biharmonic extension (0: the biharmonic alone).
+SEAM_WEIGHT = 300.0
 #: Eyebrow colour: the skin tone's colour times this (a darker brow of the same hue).
-BROW_DARKEN = 0.35
+BROW_DARKEN = 0.25
+#: The eyebrow card's alpha is multiplied by this (clipped at 1) in the written texture.
+BROW_ALPHA_GAIN = 2.5
 HM08_TO_MM = 100.0
 
 
@@ -153,6 +160,47 @@ def _cotan_laplacian(v: np.ndarray, tris: np.ndarray):
                       shape=(n, n)).tocsr()
     L = W - sp.diags(np.asarray(W.sum(axis=1)).ravel())
     return L.tocsr(), np.maximum(area, 1e-9)
+
+
+def _seam_operator(v: np.ndarray, tris: np.ndarray, tri_is_face: np.ndarray,
+                   is_face: np.ndarray, outer: np.ndarray):
+    """Per outer face-border vertex (a face vertex in a triangle with an ``outer`` vertex):
+    the area-weighted mean gradient of a scalar field (one per vertex) over its face
+    triangles minus that over its other triangles, at positions ``v``; a (3 * #border) by n
+    sparse matrix. A displacement whose coordinates have no such gradient jump turns both
+    sides of the border alike, so it leaves the jump in normal angle across it unchanged."""
+    import scipy.sparse as sp
+
+    n = len(v)
+    border = np.zeros(n, bool)
+    border[tris[outer[tris].any(axis=1)].ravel()] = True
+    border &= is_face
+    bidx = np.flatnonzero(border)
+    bpos = -np.ones(n, np.int64)
+    bpos[bidx] = np.arange(len(bidx))
+    p0, p1, p2 = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
+    cr = np.cross(p1 - p0, p2 - p0)
+    area2 = np.linalg.norm(cr, axis=1)
+    nhat = cr / np.maximum(area2, 1e-12)[:, None]
+    # area * grad(phi_i) = (n x e_i) / 2, e_i the edge opposite corner i (counter-clockwise)
+    g = [np.cross(nhat, p2 - p1) / 2, np.cross(nhat, p0 - p2) / 2, np.cross(nhat, p1 - p0) / 2]
+    side = (~tri_is_face).astype(np.int64)
+    wsum = np.zeros((2, len(bidx)))
+    for k in range(3):
+        sel = bpos[tris[:, k]] >= 0
+        np.add.at(wsum, (side[sel], bpos[tris[sel, k]]), area2[sel] / 2)
+    rows, cols, vals = [], [], []
+    for k in range(3):                      # the border vertex at corner k
+        sel = np.flatnonzero(bpos[tris[:, k]] >= 0)
+        b = bpos[tris[sel, k]]
+        sgn = np.where(side[sel] == 0, 1.0, -1.0) / np.maximum(wsum[side[sel], b], 1e-12)
+        for c in range(3):                  # the field at corner c
+            for d in range(3):
+                rows.append(3 * b + d)
+                cols.append(tris[sel, c])
+                vals.append(sgn * g[c][sel, d])
+    return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(3 * len(bidx), n)).tocsr()
 
 
 def _quad_edges(quads: np.ndarray) -> np.ndarray:
@@ -360,6 +408,12 @@ def build_assets(data: Path | str | None = None, tmpl=None, progress=None) -> di
     pocket = ~is_face & (comp != outer_comp)
     Lh = _cotan_laplacian(x0[:nh], triangles)[0] if LAPLACIAN == "cotan" else L
     M = sp.diags((~pocket).astype(float)) @ L2 + sp.diags(pocket.astype(float)) @ Lh
+    if SEAM_WEIGHT > 0:
+        # C1 across the outer face border: the residual turns the normals of the face side and
+        # of the head side of every outer border vertex alike (linearised at the unmorphed
+        # head), added to the biharmonic energy with SEAM_WEIGHT (per mm^-2, as L M^-1 L)
+        C = _seam_operator(x0[:nh], triangles, tri_is_face, is_face, ~is_face & ~pocket)
+        M = M + SEAM_WEIGHT * sp.diags((~pocket).astype(float)) @ (C.T @ C)
     M = M.tocsr()
     A = M[free][:, free].tocsc()
     rhs = -M[free][:, fixed_face]                      # times the face residual
@@ -606,6 +660,13 @@ class HeadModel:
         self.fit_q_other = np.ascontiguousarray(a["fit_q_other"], np.float32)
         self.fit_q_ring = np.ascontiguousarray(a["fit_q_ring"], np.float32)
         self.ext = np.ascontiguousarray(a["ext"], np.float32)
+        # the fitted targets' shape on the other vertices minus the extension of their ring
+        # residual (solve's Q), in float64 then float32
+        r3 = a["fit_q_ring"].astype(np.float64).reshape(nu, 3, r)
+        self.fit_q_fold = np.ascontiguousarray(
+            (a["fit_q_other"].astype(np.float64).reshape(-1, 3, r)
+             - np.einsum("ij,jkr->ikr", a["ext"].astype(np.float64), r3)).reshape(-1, r),
+            np.float32)
         self.ext_cols = a["ext_cols"]
         self.x0_face = self.x0[self.face_index]
         self.x0_ring = self.x0_face[self.ext_cols]
@@ -613,26 +674,38 @@ class HeadModel:
         self._parts: dict[str, dict] = {}
 
     # ---- geometry
-    def solve(self, face_vertices: np.ndarray) -> Head:
-        """The head for a face (template order, mm). The face region equals it exactly."""
+    def solve(self, face_vertices: np.ndarray, info: bool = True) -> Head:
+        """The head for a face (template order, mm). The face region equals it exactly.
+        ``info=False`` (live re-solves) skips the residual RMS and the timing in ``Head.info``.
+
+        The rest is x0 + Q z + E (X_ring - x0_ring) with z = fit_p (X - x0_face): Q is
+        ``fit_q_other`` minus the extension of the fitted targets' ring residual (``ext`` times
+        ``fit_q_ring``), folded in when loaded, so a solve is three float32 products."""
         t = time.perf_counter()
         X = np.asarray(face_vertices, np.float64)
         if X.shape != (self.n_face, 3) or not np.isfinite(X).all():
             raise ValueError(f"face vertices must be a finite {self.n_face} by 3 array")
         z = self.fit_p @ (X - self.x0_face).ravel().astype(np.float32)
-        resid = X[self.ext_cols] - self.x0_ring - (self.fit_q_ring @ z).reshape(-1, 3)
-        other = self.x0_other + (self.fit_q_other @ z).reshape(-1, 3) \
-            + self.ext @ resid.astype(np.float32)
+        d = (X[self.ext_cols] - self.x0_ring).astype(np.float32)
+        ext = self.ext
+        other = (self.fit_q_fold @ z).reshape(-1, 3).astype(np.float64)
+        other += self.x0_other
+        for k in range(3):           # three mat-vecs: ~2x faster than one product with 3 columns
+            other[:, k] += ext @ np.ascontiguousarray(d[:, k])
         allv = np.empty_like(self.x0)
         allv[self.face_index] = X
         allv[self.other] = other
         a = self.a
+        meta = {}
+        if info:
+            resid = d - (self.fit_q_ring @ z).reshape(-1, 3)
+            meta = {"border_residual_rms_mm":
+                    round(float(np.sqrt((resid.astype(np.float64) ** 2).sum(1).mean())), 4),
+                    "solve_ms": round((time.perf_counter() - t) * 1000.0, 3)}
         return Head(vertices=allv[:self.n_head], hm08_vertices=a["hm08"][:self.n_head],
                     quads=a["quads"], quad_uv=a["quad_uv"], uv=a["uv"],
                     triangles=a["triangles"], face_index=self.face_index, all_vertices=allv,
-                    info={"border_residual_rms_mm":
-                          round(float(np.sqrt((resid ** 2).sum(1).mean())), 4),
-                          "solve_ms": round((time.perf_counter() - t) * 1000.0, 3)})
+                    info=meta)
 
     # ---- parts
     def part_assets(self, name: str) -> dict:
@@ -663,6 +736,40 @@ class HeadModel:
         v = np.einsum("nk,nkd->nd", a["weights"], head.all_vertices[a["ref"]]) + a["offsets_mm"]
         return Part(kind, name, v, a["uv"], a["face_sizes"], a["face_vertices"], a["face_uv"],
                     tex, alpha, tint)
+
+    def _parts_rule(self, names: tuple) -> tuple:
+        """The proxy rules of these proxies stacked (cached per tuple of proxy names): the
+        flat indices of every reference coordinate into ``all_vertices.ravel()`` (#V*9), the
+        weights as #V x 1 x 3, the offsets and each proxy's row slice."""
+        cache = self.__dict__.setdefault("_rules", {})
+        if names not in cache:
+            refs, ws, offs, slices, n = [], [], [], [], 0
+            for name in names:
+                a = self.part_assets(name)
+                refs.append(a["ref"])
+                ws.append(a["weights"])
+                offs.append(a["offsets_mm"])
+                slices.append(slice(n, n + len(a["ref"])))
+                n += len(a["ref"])
+            ref = np.concatenate(refs).astype(np.intp)
+            flat = np.ascontiguousarray((3 * ref[:, :, None] + np.arange(3)).reshape(-1))
+            w = np.ascontiguousarray(np.concatenate(ws)[:, None, :], np.float64)
+            cache[names] = (flat, w, np.concatenate(offs), slices)
+        return cache[names]
+
+    def parts_vertices(self, head: Head, kinds) -> dict:
+        """The fitted vertices (mm) of several parts at once: ``kinds`` maps a part kind to its
+        proxy name, or to ``(proxy name, texture)`` as :func:`part_sources` gives; returns
+        kind -> #V by 3 array (views into one array). Same values as ``part(...).vertices``,
+        without the texture checks and Part objects: for live re-solves (one gather and one
+        batched 1x3 by 3x3 product for all the parts' vertices)."""
+        items = list(kinds.items())
+        names = tuple(v if isinstance(v, str) else v[0] for _, v in items)
+        flat, w, off, slices = self._parts_rule(names)
+        g = np.take(np.asarray(head.all_vertices, np.float64).reshape(-1), flat)
+        v = np.matmul(w, g.reshape(-1, 3, 3))[:, 0]
+        v += off
+        return {kind: v[sl] for (kind, _), sl in zip(items, slices)}
 
     # ---- measures
     def fitted(self, face_vertices: np.ndarray) -> np.ndarray:
@@ -767,6 +874,41 @@ def part_mtl_text(part: Part, texture_name: str) -> str:
     if part.alpha:
         lines.append(f"map_d {texture_name}")
     return "\n".join(lines) + "\n"
+
+
+def part_sources(iris: str = DEFAULT_IRIS, eyebrows: str = DEFAULT_EYEBROWS) -> dict:
+    """kind -> (MakeHuman proxy name, texture file name) of the head's parts for these
+    options, in :data:`PARTS` order (what :func:`make_head` fits; :meth:`HeadModel.part` and
+    :meth:`HeadModel.parts_vertices` take them)."""
+    if iris not in IRISES:
+        raise ValueError(f"unknown iris {iris!r} (expected one of {', '.join(IRISES)})")
+    if eyebrows not in EYEBROW_STYLES:
+        raise ValueError(f"unknown eyebrows {eyebrows!r} (expected 001, 006 or 010)")
+    return {"eyes": ("HighPolyEyes", f"{iris}_eye.png"),
+            "eyebrows": (f"eyebrow{eyebrows}", f"eyebrow{eyebrows}.png"),
+            "eyelashes": ("Eyelashes01", "eyelashes01.png"),
+            "teeth": ("Teeth_Base", "teeth.png"),
+            "tongue": ("tongue01", "tongue01_diffuse.png")}
+
+
+#: The parts drawn as alpha cards (their texture's alpha is the coverage).
+ALPHA_PARTS = ("eyes", "eyebrows", "eyelashes")
+
+
+def brow_texture(src, tint) -> np.ndarray:
+    """The eyebrow card's texture as written (H x W x 4 float32, sRGB): the colour is the
+    tint, the alpha the card's times :data:`BROW_ALPHA_GAIN`, clipped at 1 (the MakeHuman
+    cards' hairs have a median alpha of 0.3-0.4, the cards average 1-5%: they rendered
+    faint). ``src`` is the bundle's PNG."""
+    from . import images as _images
+
+    img = _images.read_image(src)
+    if img.ndim != 3 or img.shape[2] != 4:
+        raise BundleError(f"{src}: the eyebrow card needs an alpha channel")
+    img = np.array(img, np.float32)
+    img[..., :3] = np.asarray(tint, np.float32)
+    np.minimum(img[..., 3] * np.float32(BROW_ALPHA_GAIN), 1.0, out=img[..., 3])
+    return img
 
 
 def brow_tint(skin_rgb) -> tuple:
@@ -1033,14 +1175,9 @@ def make_head(rec, face_vertices, iris: str, eyebrows: str, face_texture=None,
     t2 = time.perf_counter()
     timings["head_texture"] = round((t2 - t1) * 1000.0, 3)
     brow = brow_tint(skin_rgb if skin_rgb is not None else (0.6, 0.45, 0.35))
-    parts = {
-        "eyes": hm.part(head, "eyes", "HighPolyEyes", f"{iris}_eye.png", alpha=True),
-        "eyebrows": hm.part(head, "eyebrows", f"eyebrow{eyebrows}", f"eyebrow{eyebrows}.png",
-                            alpha=True, tint=brow),
-        "eyelashes": hm.part(head, "eyelashes", "Eyelashes01", "eyelashes01.png", alpha=True),
-        "teeth": hm.part(head, "teeth", "Teeth_Base", "teeth.png"),
-        "tongue": hm.part(head, "tongue", "tongue01", "tongue01_diffuse.png"),
-    }
+    parts = {kind: hm.part(head, kind, proxy, tex, alpha=kind in ALPHA_PARTS,
+                           tint=brow if kind == "eyebrows" else None)
+             for kind, (proxy, tex) in part_sources(iris, eyebrows).items()}
     t3 = time.perf_counter()
     timings["head_parts"] = round((t3 - t2) * 1000.0, 3)
     from . import expressions as _expressions
@@ -1087,12 +1224,7 @@ def head_files(out: HeadOutput) -> dict:
             # the brow card's colour: its PNG's alpha with the tint as colour (importers take
             # map_Kd's colour and ignore Kd), written at the card's own size
             def tinted(path, src=part.texture, tint=part.tint):
-                img = _images.read_image(src)
-                if img.ndim != 3 or img.shape[2] != 4:
-                    raise BundleError(f"{src}: the eyebrow card needs an alpha channel")
-                img = np.array(img, np.float32)
-                img[..., :3] = np.asarray(tint, np.float32)
-                _images.write_image(img, path)
+                _images.write_image(brow_texture(src, tint), path)
             files[f"parts/{tex_name}"] = tinted
     files["expressions.npz"] = (lambda path, n=out.expression_names, d=out.expression_deltas:
                                 _expressions.write_npz(path, n, d))

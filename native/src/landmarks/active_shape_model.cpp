@@ -9,8 +9,9 @@
 
 #include "asm_common.h"
 #include "facesketch/error.h"
+#include "facesketch/io/archive_validation.h"
 #include "facesketch/landmarks/procrustes_2d.h"
-#include "facesketch/prior/model_validation.h"
+#include "facesketch/prior/pca_validation.h"
 
 namespace facesketch {
 

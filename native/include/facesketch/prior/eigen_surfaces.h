@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/prior/deformation_pca.h"
 
 namespace facesketch {
 

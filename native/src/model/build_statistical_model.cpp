@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
 
 #include <stdexcept>
 #include <string>

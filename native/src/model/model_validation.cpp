@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "facesketch/prior/model_validation.h"
+#include "facesketch/model/model_validation.h"
 
 #include <Eigen/Cholesky>
 #include <cmath>
@@ -7,160 +7,15 @@
 #include <string>
 #include <vector>
 
+#include "../validation_checks.h"
 #include "facesketch/error.h"
-#include "facesketch/prior/build_statistical_model.h"
+#include "facesketch/model/build_statistical_model.h"
 
 namespace facesketch {
-namespace {
 
-[[noreturn]] void fail(const std::string& section, const std::string& what) {
-  throw Error("section " + section + ": " + what);
-}
-
-std::string shape(Eigen::Index rows, Eigen::Index cols) {
-  return std::to_string(rows) + "x" + std::to_string(cols);
-}
-
-/// "landmark_pca.total_variance" in section "landmark_pca" → "total_variance".
-std::string field_of(const std::string& name, const std::string& section) {
-  if (name.size() > section.size() + 1 && name.compare(0, section.size(), section) == 0 &&
-      name[section.size()] == '.')
-    return name.substr(section.size() + 1);
-  return name;
-}
-
-template <class M>
-void expect_shape(const M& m, Eigen::Index rows, Eigen::Index cols, const std::string& section,
-                  const std::string& field, const std::string& why = "") {
-  if (m.rows() != rows || m.cols() != cols)
-    fail(section, field + " is " + shape(m.rows(), m.cols()) + " (expected " + shape(rows, cols) +
-                      (why.empty() ? "" : ": " + why) + ")");
-}
-
-void expect_count(Eigen::Index n, Eigen::Index expected, const std::string& section,
-                  const std::string& field, const std::string& why = "") {
-  if (n != expected)
-    fail(section, field + " has " + std::to_string(n) + " values (expected " +
-                      std::to_string(expected) + (why.empty() ? "" : ": " + why) + ")");
-}
-
-/// Every value finite; the message names the first one that is not.
-template <class M>
-void expect_finite(const M& m, const std::string& section, const std::string& field) {
-  if (m.allFinite()) return;
-  for (Eigen::Index r = 0; r < m.rows(); ++r)
-    for (Eigen::Index c = 0; c < m.cols(); ++c)
-      if (!std::isfinite(m(r, c)))
-        fail(section, field + " has a non-finite value at (" + std::to_string(r) + ", " +
-                          std::to_string(c) + ")");
-}
-
-void expect_index(long long value, long long count, const std::string& section,
-                  const std::string& what) {
-  if (value < 0 || value >= count)
-    fail(section, what + " is " + std::to_string(value) + " (expected 0.." +
-                      std::to_string(count - 1) + ")");
-}
-
-const MatrixXdR* float_entry(const ArrayArchive& a, const std::string& name,
-                             const std::string& section, const std::string& expected) {
-  if (!a.has(name)) fail(section, field_of(name, section) + " is missing (expected " + expected + ")");
-  try {
-    return &a.matrix(name);
-  } catch (const Error&) {
-    fail(section, field_of(name, section) + " is not a float64 array (expected " + expected + ")");
-  }
-}
-
-template <class V>
-Eigen::Index vector_size(const V& v) {
-  return static_cast<Eigen::Index>(v.size());
-}
-
-}  // namespace
-
-// ---------------------------------------------------------------------------- archive entries
-
-void validate_scalar_entry(const ArrayArchive& a, const std::string& name,
-                           const std::string& section) {
-  expect_shape(*float_entry(a, name, section, "a float64 1x1 array"), 1, 1, section,
-               field_of(name, section));
-}
-
-void validate_vector_entry(const ArrayArchive& a, const std::string& name,
-                           const std::string& section, Eigen::Index size) {
-  const MatrixXdR& m = *float_entry(a, name, section, "a float64 row vector");
-  if (m.rows() != 1 || (size >= 0 && m.cols() != size))
-    fail(section, field_of(name, section) + " is " + shape(m.rows(), m.cols()) + " (expected " +
-                      (size >= 0 ? shape(1, size) : std::string("1xN")) + ")");
-}
-
-void validate_int_vector_entry(const ArrayArchive& a, const std::string& name,
-                               const std::string& section, Eigen::Index size) {
-  const std::string field = field_of(name, section);
-  if (!a.has(name)) fail(section, field + " is missing (expected an int32 row vector)");
-  const MatrixXiR* m = nullptr;
-  try {
-    m = &a.int_matrix(name);
-  } catch (const Error&) {
-    fail(section, field + " is not an int32 array (expected an int32 row vector)");
-  }
-  if (m->rows() != 1 || (size >= 0 && m->cols() != size))
-    fail(section, field + " is " + shape(m->rows(), m->cols()) + " (expected " +
-                      (size >= 0 ? shape(1, size) : std::string("1xN")) + ")");
-}
-
-void validate_matrix_entry(const ArrayArchive& a, const std::string& name,
-                           const std::string& section) {
-  float_entry(a, name, section, "a float64 array");
-}
-
-void validate_pca_entries(const ArrayArchive& a, const std::string& prefix, bool components) {
-  const std::string& s = prefix;
-  validate_vector_entry(a, prefix + ".mean", s);
-  validate_vector_entry(a, prefix + ".variances", s);
-  validate_scalar_entry(a, prefix + ".total_variance", s);
-  if (!components) return;
-  const MatrixXdR& c = *float_entry(a, prefix + ".components", s, "a float64 K by D array");
-  expect_shape(c, a.matrix(prefix + ".variances").cols(), a.matrix(prefix + ".mean").cols(), s,
-               "components", "#variances by the mean's dimension");
-}
+using namespace detail;
 
 // ---------------------------------------------------------------------------- the model
-
-void validate_pca(const Pca& pca, Eigen::Index dim, const std::string& s,
-                  Eigen::Index max_components, bool components_loaded) {
-  expect_count(pca.mean.size(), dim, s, "mean");
-  const Eigen::Index k = pca.variances.size();
-  if (components_loaded)
-    expect_shape(pca.components, k, dim, s, "components", "#variances by " + std::to_string(dim));
-  else if (pca.components.rows() != 0)
-    fail(s, "components is " + shape(pca.components.rows(), pca.components.cols()) +
-                " (expected none: they were not loaded)");
-  if (k > dim) fail(s, std::to_string(k) + " components exceed the dimension " + std::to_string(dim));
-  if (max_components >= 0 && k > max_components)
-    fail(s, std::to_string(k) + " components (expected at most " + std::to_string(max_components) +
-                ": the samples - 1)");
-  expect_finite(pca.mean.transpose(), s, "mean");
-  expect_finite(pca.variances.transpose(), s, "variances");
-  expect_finite(pca.components, s, "components");
-  for (Eigen::Index i = 0; i < pca.components.rows(); ++i) {  // orthonormal rows: |entries| <= 1
-    const double norm = pca.components.row(i).norm();
-    if (!(std::abs(norm - 1.0) <= 1e-6))
-      fail(s, "component " + std::to_string(i) + " has norm " + std::to_string(norm) +
-                  " (expected 1)");
-  }
-  if (!std::isfinite(pca.total_variance) || pca.total_variance < 0)
-    fail(s, "total_variance is " + std::to_string(pca.total_variance) + " (expected >= 0)");
-  for (Eigen::Index i = 0; i < k; ++i)
-    if (pca.variances[i] < 0)
-      fail(s, "variance " + std::to_string(i) + " is " + std::to_string(pca.variances[i]) +
-                  " (expected >= 0)");
-  const double sum = pca.variances.sum();
-  if (sum > pca.total_variance * (1 + 1e-9) + 1e-300)
-    fail(s, "the variances sum to " + std::to_string(sum) + ", more than total_variance " +
-                std::to_string(pca.total_variance));
-}
 
 void validate_template(const StatisticalModel& m) {
   const std::string s = "template";

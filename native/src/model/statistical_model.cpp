@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 
 #include <algorithm>
 #include <cstring>
@@ -9,7 +9,7 @@
 
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
-#include "facesketch/prior/model_validation.h"
+#include "facesketch/model/model_validation.h"
 
 namespace facesketch {
 namespace {

@@ -6,7 +6,7 @@
 #include <utility>
 #include <vector>
 
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 
 namespace facesketch {
 

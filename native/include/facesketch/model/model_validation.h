@@ -4,9 +4,9 @@
 #include <Eigen/Core>
 #include <string>
 
-#include "facesketch/io/array_archive.h"
-#include "facesketch/prior/pca.h"
-#include "facesketch/prior/statistical_model.h"
+#include "facesketch/io/archive_validation.h"
+#include "facesketch/model/statistical_model.h"
+#include "facesketch/prior/pca_validation.h"
 
 namespace facesketch {
 
@@ -16,34 +16,9 @@ namespace facesketch {
 /// (load_statistical_model prefixes the path). They only read, and allocate nothing of the
 /// checked data's size.
 
-// ---- archive entries: checked before the loader reads them, so every read is in bounds
-
-/// Entry `name` exists and is a float64 1x1 array.
-void validate_scalar_entry(const ArrayArchive& archive, const std::string& name,
-                           const std::string& section);
-/// Entry `name` exists and is a float64 1 by n array (n = `size` unless `size` < 0).
-void validate_vector_entry(const ArrayArchive& archive, const std::string& name,
-                           const std::string& section, Eigen::Index size = -1);
-/// Entry `name` exists and is an int32 1 by n array (n = `size` unless `size` < 0).
-void validate_int_vector_entry(const ArrayArchive& archive, const std::string& name,
-                               const std::string& section, Eigen::Index size = -1);
-/// Entry `name` exists and is a float64 array (any shape).
-void validate_matrix_entry(const ArrayArchive& archive, const std::string& name,
-                           const std::string& section);
-/// The PCA entries under `prefix` (also its section): mean 1 by D, variances 1 by K,
-/// total_variance 1x1 and, when `components`, components K by D.
-void validate_pca_entries(const ArrayArchive& archive, const std::string& prefix,
-                          bool components = true);
-
 // ---- the model: after reading, and before saving. Each section's function assumes the
 // sections listed before it are valid (validate_statistical_model checks them in this order).
 
-/// A PCA: mean of `dim` values, components K by `dim` (0 by any when not `components_loaded`),
-/// K variances, K <= dim and K <= `max_components` (when >= 0), every value finite, every
-/// component of unit norm, variances and total variance >= 0 with the variances summing to at
-/// most the total.
-void validate_pca(const Pca& pca, Eigen::Index dim, const std::string& section,
-                  Eigen::Index max_components = -1, bool components_loaded = true);
 /// Section template: mean_vertices #V by 3 (#V >= 3) finite, triangles #F by 3 (#F >= 1) with
 /// indices in 0..#V-1, uv #V by 2 in -1..2 (texture coordinates; the rasterizer converts them
 /// to texel indices).
