@@ -1,5 +1,7 @@
 """Scene helpers shared by the headless Blender scripts in tools/blender (runs inside Blender)."""
 
+import os
+
 import bpy
 
 #: Model millimetres to Blender metres.
@@ -98,3 +100,26 @@ def area_light(scene, name, energy, size, location, target, color=(1, 1, 1)):
     lamp.location = location
     lamp.rotation_euler = (target - Vector(location)).to_track_quat("-Z", "Y").to_euler()
     return lamp
+
+
+def mtl_maps(obj_path):
+    """(map_Kd path or None, has map_d) of the OBJ's mtllib."""
+    folder = os.path.dirname(os.path.abspath(obj_path))
+    mtl = None
+    with open(obj_path, encoding="utf-8") as f:
+        for line in f:
+            if line.startswith("mtllib "):
+                mtl = os.path.join(folder, line.split(None, 1)[1].strip())
+                break
+            if line.startswith("v "):
+                break
+    kd, alpha = None, False
+    if mtl and os.path.isfile(mtl):
+        with open(mtl, encoding="utf-8") as f:
+            for line in f:
+                w = line.split(None, 1)
+                if len(w) == 2 and w[0] == "map_Kd":
+                    kd = os.path.join(os.path.dirname(mtl), w[1].strip())
+                elif len(w) == 2 and w[0] == "map_d":
+                    alpha = True
+    return (kd if kd and os.path.isfile(kd) else None), alpha

@@ -19,8 +19,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
-from fs_scene import (area_light, bsdf_input, clear_scene, import_obj, node_tree,  # noqa: E402
-                      principled, set_subsurface)
+from fs_scene import (area_light, bsdf_input, clear_scene, import_obj, mtl_maps,  # noqa: E402
+                      node_tree, principled, set_subsurface)
 from mathutils import Vector  # noqa: E402
 
 #: Subsurface radius scale of the skin (m): red scatters ~4 mm, green and blue less.
@@ -36,27 +36,6 @@ def parse_args():
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--view", choices=("front", "three_quarter"), default="front")
     return p.parse_args(argv)
-
-
-def map_kd(obj_path):
-    """The map_Kd file named by the OBJ's mtllib, or None."""
-    folder = os.path.dirname(os.path.abspath(obj_path))
-    mtl = None
-    with open(obj_path, encoding="utf-8") as f:
-        for line in f:
-            if line.startswith("mtllib "):
-                mtl = os.path.join(folder, line.split(None, 1)[1].strip())
-                break
-            if line.startswith("v "):
-                break
-    if not mtl or not os.path.isfile(mtl):
-        return None
-    with open(mtl, encoding="utf-8") as f:
-        for line in f:
-            if line.strip().startswith("map_Kd"):
-                tex = os.path.join(os.path.dirname(mtl), line.split(None, 1)[1].strip())
-                return tex if os.path.isfile(tex) else None
-    return None
 
 
 def has_texture(mat):
@@ -113,7 +92,7 @@ def import_face(path):
     mat = obj.data.materials[0] if len(obj.data.materials) else None
     how = "from the .mtl"
     if not has_texture(mat):
-        tex = map_kd(path)
+        tex = mtl_maps(path)[0]
         if tex:
             mat = textured_material(tex)
             how = f"built for {os.path.basename(tex)}"

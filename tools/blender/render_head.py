@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from fs_scene import MM, bsdf_input, clear_scene, node_tree, principled  # noqa: E402
-from fs_scene import area_light, set_subsurface  # noqa: E402
+from fs_scene import area_light, mtl_maps, set_subsurface  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 #: the expressions of the expression views (ARKit names at weight 1)
@@ -71,29 +71,6 @@ def parse_args():
     if bad:
         p.error(f"unknown views {bad} (choose from {', '.join(VIEWS)})")
     return a
-
-
-def mtl_maps(obj_path):
-    """(map_Kd path or None, has map_d) of the OBJ's mtllib."""
-    folder = os.path.dirname(os.path.abspath(obj_path))
-    mtl = None
-    with open(obj_path, encoding="utf-8") as f:
-        for line in f:
-            if line.startswith("mtllib "):
-                mtl = os.path.join(folder, line.split(None, 1)[1].strip())
-                break
-            if line.startswith("v "):
-                break
-    kd, alpha = None, False
-    if mtl and os.path.isfile(mtl):
-        with open(mtl, encoding="utf-8") as f:
-            for line in f:
-                w = line.split(None, 1)
-                if len(w) == 2 and w[0] == "map_Kd":
-                    kd = os.path.join(os.path.dirname(mtl), w[1].strip())
-                elif len(w) == 2 and w[0] == "map_d":
-                    alpha = True
-    return (kd if kd and os.path.isfile(kd) else None), alpha
 
 
 def obj_vertices_mm(path):
