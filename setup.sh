@@ -11,7 +11,8 @@ repo="$(pwd)"
 
 # ---- Debian packages (Debian 12 and 13). Python comes from the venvs below, not from apt.
 PACKAGES=(cmake g++ make pkg-config libeigen3-dev libopenimageio-dev openimageio-tools
-          libgtest-dev blender xvfb xauth imagemagick fonts-dejavu-core zlib1g-dev clang)
+          libgtest-dev blender xvfb xauth imagemagick fonts-dejavu-core zlib1g-dev clang
+          python3-numpy)  # numpy for the scripts Debian's Blender runs (its Python is Debian's)
 # Debian 13 has no pyenv Python 3.13 of its own for the Blender 5.x wheel: use Debian's.
 if [ -r /etc/debian_version ] && [ "$(cut -d. -f1 /etc/debian_version)" -ge 13 ] 2>/dev/null; then
   PACKAGES+=(python3.13-dev python3.13-venv)

@@ -4,8 +4,9 @@
         --zip build/facesketch-extension.zip blender_tests/bench_addon.py
 
 Prints the median wall and CPU time of: the first Reconstruct (model load included), a later
-Reconstruct, one live re-solve (landmarks -> 3D -> MeshIK -> foreach_set -> placement), the
-texture rebuild after a drag (at the preference's texture size, 1024 here) run to the end,
+Reconstruct, one live re-solve (landmarks -> 3D -> the default method, and MeshIK ->
+foreach_set -> placement), the texture rebuild after a drag (at the preference's texture size,
+1024 here) run to the end,
 Make Cartoon, and Detect Landmarks; and for the texture rebuild as a window session runs it
 (texture_job in a thread, the timer's ticks polling it) how long the main thread is blocked:
 the longest tick (the drag end's own tick included) and how late a 4 ms event-loop sleep
@@ -49,20 +50,31 @@ op.load_landmarks(filepath=str(EXAMPLE / "sketch_landmarks.json"))
 report("first reconstruct (+load)", [timed(op.reconstruct)])
 report("reconstruct", [timed(op.reconstruct) for _ in range(3)])
 scene = bpy.context.scene
-empties = ops.landmark_empties(scene)
+empties = fs.scene.landmark_empties(scene)
 samples = []
 for k in range(max(N, 10)):
     empties[50].location.x += 0.0005 * (1 if k % 2 else -1)
-    sess.tracker.remember(ops.empties_local(empties))
+    sess.tracker.remember(fs.scene.empties_local(empties))
     samples.append(timed(lambda: handlers.live_resolve(bpy.context, scene)))
-report("live re-solve", samples)
+report(f"live re-solve ({scene.facesketch.method.lower()})", samples)
+# the paper's MeshIK when the default method is another one (auto)
+if scene.facesketch.method != 'MESHIK':
+    default_method = scene.facesketch.method
+    scene.facesketch.method = 'MESHIK'
+    samples = []
+    for k in range(max(N, 10)):
+        empties[50].location.x += 0.0005 * (1 if k % 2 else -1)
+        sess.tracker.remember(fs.scene.empties_local(empties))
+        samples.append(timed(lambda: handlers.live_resolve(bpy.context, scene)))
+    report("live re-solve (meshik)", samples)
+    scene.facesketch.method = default_method
 # the head (Output: Head): Reconstruct, and what the head adds to a live re-solve
 head_objects = importlib.import_module(f"{MODULE}.head_objects")
 scene.facesketch.output = 'HEAD'
 report("reconstruct (head)", [timed(op.reconstruct) for _ in range(3)])
 samples, steps, face_ms = [], [], []
 head_objects.TIMINGS.clear()
-_solve_face = ops.solve_face
+_solve_face = fs.faces.solve_face
 
 
 def _timed_solve_face(*a, **k):
@@ -73,10 +85,10 @@ def _timed_solve_face(*a, **k):
         face_ms.append((time.perf_counter() - t) * 1e3)
 
 
-ops.solve_face = _timed_solve_face
+fs.faces.solve_face = _timed_solve_face
 for k in range(max(N, 15)):
     empties[50].location.x += 0.0005 * (1 if k % 2 else -1)
-    sess.tracker.remember(ops.empties_local(empties))
+    sess.tracker.remember(fs.scene.empties_local(empties))
     samples.append(timed(lambda: handlers.live_resolve(bpy.context, scene)))
     steps.append(dict(head_objects.LAST))
 report("live re-solve (head)", samples)
@@ -84,7 +96,7 @@ print(f"BENCH {'  of which the head':<28} median wall {statistics.median(head_ob
       " (" + ", ".join(f"{k} {statistics.median(s[k] for s in steps):.2f}" for k in steps[0])
       + f" ms; n={len(steps)}); the face's solve_face {statistics.median(face_ms):.2f} ms",
       flush=True)
-ops.solve_face = _solve_face
+fs.faces.solve_face = _solve_face
 if os.environ.get("FACESKETCH_BENCH_HEAD_ONLY"):
     sys.stdout.flush()
     os._exit(0)
@@ -102,7 +114,7 @@ def ui_block(force, n=5):
     out = []
     for k in range(n):
         empties[50].location.x += 0.0005 * (1 if k % 2 else -1)
-        sess.tracker.remember(ops.empties_local(empties))
+        sess.tracker.remember(fs.scene.empties_local(empties))
         handlers.live_resolve(bpy.context, scene)
         if force:
             sess.face_texture_key = None  # as if the search picked other faces

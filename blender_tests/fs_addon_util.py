@@ -84,7 +84,9 @@ class Checks:
 
 def install_extension(texture_size=256, enable=True):
     """Install the zip as an extension (Blender's installer), enable it; returns (tmp, fs): fs
-    has ``core`` (the facesketch runtime), ``operators``, ``handlers``, ``package`` (the glue)."""
+    has ``core`` (the facesketch runtime), ``package`` (the glue) and the glue's modules
+    ``operators``, ``handlers``, ``scene``, ``faces``, ``blender_data``, ``export``,
+    ``preferences``."""
     forbid_checkout()
     r = bpy.ops.extensions.package_install_files(filepath=str(ZIP), repo=REPOSITORY,
                                                  enable_on_install=enable)
@@ -108,9 +110,10 @@ def install_extension(texture_size=256, enable=True):
             sys.exit(1)
     prefs = bpy.context.preferences.addons[MODULE].preferences
     prefs.texture_size = texture_size
-    fs = types.SimpleNamespace(core=facesketch.core, package=glue,
-                               operators=importlib.import_module(f"{MODULE}.operators"),
-                               handlers=importlib.import_module(f"{MODULE}.handlers"))
+    glue_modules = ("operators", "handlers", "scene", "faces", "blender_data", "export",
+                    "preferences")
+    fs = types.SimpleNamespace(core=facesketch.core, package=glue, **{
+        m: importlib.import_module(f"{MODULE}.{m}") for m in glue_modules})
     print(f"extension installed from {ZIP} (Blender {bpy.app.version_string}, "
           f"Python {sys.version.split()[0]})")
     return Path(os.environ["FACESKETCH_TEST_TMP"]), fs
@@ -120,9 +123,46 @@ def install_extension(texture_size=256, enable=True):
 install_addon = install_extension
 
 
+class Recorder:
+    """A stand-in for a panel's UILayout: records labels as ("label", text), props as
+    ("prop", attribute) and template_list calls as ("template_list", collection) in ``log``, and
+    every prop call in full as (owner's name, attribute, text) in ``props``."""
+
+    def __init__(self, log, props=None):
+        self.log = log
+        self.props = props if props is not None else []
+
+    def __getattr__(self, name):
+        def call(*a, **k):
+            if name == "label":
+                self.log.append(("label", k.get("text", "")))
+            elif name == "prop":
+                self.log.append(("prop", a[1]))
+                self.props.append((getattr(a[0], "name", ""), a[1], k.get("text")))
+            elif name == "template_list":
+                self.log.append(("template_list", a[3]))
+            return Recorder(self.log, self.props) if name != "operator" else type("Op", (), {})()
+        return call
+
+
 def counts():
     return (len(bpy.data.objects), len(bpy.data.collections), len(bpy.data.images),
             len(bpy.data.meshes), len(bpy.data.materials))
+
+
+def drag_and_release(fs, empty, dx):
+    """Move a landmark empty by dx (m, x) and run the live re-solve a drag runs, then the drag's
+    end (handlers.live_step with the throttle's clocks wound back; timers do not fire in
+    background mode)."""
+    sess = fs.core.session.get()
+    empty.location.x += dx
+    bpy.context.view_layer.update()
+    if not sess.throttle.pending:
+        fs.handlers.landmarks_changed(bpy.context.scene)
+    sess.throttle.last_run = -1e9
+    fs.handlers.live_step()
+    sess.throttle.last_change = -1e9  # the drag ends
+    fs.handlers.live_step()
 
 
 def reconstruct_example(c):

@@ -53,7 +53,7 @@ def area_light(name, energy, size, location, target, color=(1, 1, 1)):
 
 
 world = bpy.data.worlds.new("grey")
-nt = fs.operators.node_tree(world, enable=True)
+nt = fs.blender_data.node_tree(world, enable=True)
 bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
 bg.inputs["Color"].default_value = (0.18, 0.18, 0.18, 1)
 scene.world = world

@@ -50,7 +50,7 @@ c.check(s.detection_confidence < 0, f"stale detection confidence {s.detection_co
 c.check(op.reconstruct.poll(), "reconstruct greyed out with 83 landmarks")
 
 # 4: names by position, fs_index the key
-empties = ops_mod.landmark_empties(scene)
+empties = facesketch.scene.landmark_empties(scene)
 names = [o.name for o in empties]
 c.equal(names, list(bl.LANDMARK_NAMES), "landmark empty names")
 c.check("mouth.outer.upper.L.2" in names, "no mouth.outer.upper.L.2")
@@ -111,12 +111,12 @@ c.equal(s.skin_tone, 3, "skin tone selected by the swatch")
 c.equal(op.load_landmarks(filepath=str(EXAMPLE / "sketch_landmarks.json")), {'FINISHED'}, "load")
 c.equal(op.reconstruct(), {'FINISHED'}, "reconstruct")
 face = bpy.data.objects["FaceSketch Face"]
-nt = ops_mod.node_tree(face.data.materials[0])
+nt = facesketch.blender_data.node_tree(face.data.materials[0])
 bsdf = next(n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED')
 
 
 def val(name):
-    return ops_mod.bsdf_input(bsdf, name).default_value
+    return facesketch.blender_data.bsdf_input(bsdf, name).default_value
 
 
 c.check(val("Subsurface") >= 0.05, f"no subsurface scattering ({val('Subsurface')})")

@@ -56,7 +56,7 @@ def live_move():
     background mode); returns how far the face moved, in mm (None without a face)."""
     scene = bpy.context.scene
     obj = bpy.data.objects.get(FACE)
-    empties = ops.landmark_empties(scene, required=False)
+    empties = facesketch.scene.landmark_empties(scene, required=False)
     if obj is None or empties is None:
         return None
     co0 = world(obj)

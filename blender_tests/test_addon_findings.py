@@ -73,13 +73,13 @@ def section(name, fn):
 
 def pixels():
     """The landmark empties' pixels on the current sketch (83 x 2)."""
-    return ops.scene_landmark_file(scene).points
+    return fs.scene.scene_landmark_file(scene).points
 
 
 def mean_placement():
-    rec = ops.reconstructor(bpy.context)
-    plane = ops.sketch_plane(ops.sketch_object(scene))
-    mean = rec.landmark_prior_mean(ops.settings_of(scene)).reshape(83, 3)
+    rec = fs.scene.reconstructor(bpy.context)
+    plane = fs.scene.sketch_plane(fs.scene.sketch_object(scene))
+    mean = rec.landmark_prior_mean(fs.scene.settings_of(scene)).reshape(83, 3)
     return bl.initial_landmarks_px(mean, plane.width, plane.height)
 
 
@@ -104,10 +104,10 @@ def second_sketch():
     r, msg = run(lambda: op.import_sketch(filepath=str(EXAMPLE / "sketch.png"), keep_landmarks=True))
     c.equal(r, {'FINISHED'}, "a: import with keep_landmarks")
     c.check("kept" in msg, f"a: Keep landmarks does not say the landmarks were kept: {msg!r}")
-    kept = ops.empties_local(ops.landmark_empties(scene))
+    kept = fs.scene.empties_local(fs.scene.landmark_empties(scene))
     r, msg = run(lambda: op.import_sketch(filepath=str(EXAMPLE / "sketch.png")))
     c.check("previous sketch" not in msg, f"a: re-importing the same sketch reset: {msg!r}")
-    c.check(np.abs(ops.empties_local(ops.landmark_empties(scene)) - kept).max() < 1e-9,
+    c.check(np.abs(fs.scene.empties_local(fs.scene.landmark_empties(scene)) - kept).max() < 1e-9,
             "a: re-importing the same sketch moved the landmarks")
 
 
@@ -128,8 +128,8 @@ def place_then_refine():
     c.check(s.detection_confidence >= bl.LOW_CONFIDENCE,
             f"c: Refine after Place Landmarks has a low confidence {s.detection_confidence:.2f}")
     # landmarks already close (the drawn ones moved by 15 px) are refined as they are
-    empties = ops.landmark_empties(scene)
-    ops.set_landmarks_px(scene, ops.sketch_object(scene), empties, truth + [15.0, 0.0])
+    empties = fs.scene.landmark_empties(scene)
+    fs.scene.set_landmarks_px(scene, fs.scene.sketch_object(scene), empties, truth + [15.0, 0.0])
     r, msg = run(lambda: op.detect_landmarks(from_landmarks=True))
     c.equal(r, {'FINISHED'}, "c: Refine of close landmarks")
     c.check("moved onto it" not in msg, f"c: close landmarks were moved first: {msg!r}")
@@ -212,15 +212,15 @@ def obj_export():
     c.equal(len(new), 2, "b: objects imported from the OBJ")
     size = tuple(bpy.data.images[bl.FACE_OBJECT + " Texture"].size)
     for o in new:
-        im = ops.material_image(o)
+        im = fs.blender_data.material_image(o)
         c.check(im is not None and tuple(im.size) == size,
                 f"b: {o.name} opened without its texture ({im and tuple(im.size)})")
-    ours = [ops.image_to_array(bpy.data.images[n + " Texture"])
+    ours = [fs.blender_data.image_to_array(bpy.data.images[n + " Texture"])
             for n in (bl.FACE_OBJECT, bl.CARTOON_OBJECT)]
     for o in new:
-        im = ops.material_image(o)
+        im = fs.blender_data.material_image(o)
         if im is not None and tuple(im.size) == size:
-            d = min(float(np.abs(ops.image_to_array(im) - t).mean()) for t in ours)
+            d = min(float(np.abs(fs.blender_data.image_to_array(im) - t).mean()) for t in ours)
             c.check(d < 1.0 / 255, f"b: {o.name}'s texture is not the face's or the cartoon's "
                                    f"(mean difference {d:.4f})")
     for o in new:
@@ -234,7 +234,7 @@ section("obj export", obj_export)
 prefs = bpy.context.preferences.addons[MODULE].preferences
 proj = tmp / "project"
 proj.mkdir()
-shutil.copytree(Path(ops.model_dir()), proj / "model")
+shutil.copytree(Path(fs.preferences.model_dir()), proj / "model")
 
 
 def blend_relative():

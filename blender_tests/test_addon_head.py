@@ -17,7 +17,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-from fs_addon_util import REPO, Checks, counts, install_addon, reconstruct_example  # noqa: E402
+from fs_addon_util import (REPO, Checks, Recorder, counts, drag_and_release, install_addon,  # noqa: E402
+                           reconstruct_example)
 
 c = Checks("addon head")
 tmp, fs = install_addon()
@@ -36,22 +37,6 @@ c.equal([e.identifier for e in s.bl_rna.properties["eyebrows"].enum_items], ["00
         "eyebrow styles")
 for p in ("output", "iris", "eyebrows"):
     c.check(s.bl_rna.properties[p].description, f"{p} has no description")
-
-
-class Recorder:
-    """A stand-in for a panel's UILayout: records labels and props."""
-
-    def __init__(self, log):
-        self.log = log
-
-    def __getattr__(self, name):
-        def call(*a, **k):
-            if name == "label":
-                self.log.append(("label", k.get("text", "")))
-            elif name == "prop":
-                self.log.append(("prop", a[1]))
-            return Recorder(self.log) if name != "operator" else type("Op", (), {})()
-        return call
 
 
 import importlib  # noqa: E402
@@ -85,25 +70,43 @@ for name in PARTS:
     p = bpy.data.objects.get(name)
     if c.check(p is not None and p.type == 'MESH', f"no {name}"):
         c.check(p.parent == head, f"{name} is not a child of the head")
-        im = ops.material_image(p)
+        im = fs.blender_data.material_image(p)
         c.check(im is not None and im.packed_file is not None, f"{name} has no packed texture")
-c.check(ops.material_image(head) is not None, "the head has no image texture")
-bsdf = next(n for n in ops.node_tree(head.data.materials[0]).nodes if n.type == 'BSDF_PRINCIPLED')
-c.check(abs(ops.bsdf_input(bsdf, "Subsurface").default_value - ops.SKIN["Subsurface"]) < 1e-6,
+c.check(fs.blender_data.material_image(head) is not None, "the head has no image texture")
+bsdf = next(n for n in fs.blender_data.node_tree(head.data.materials[0]).nodes if n.type == 'BSDF_PRINCIPLED')
+c.check(abs(fs.blender_data.bsdf_input(bsdf, "Subsurface").default_value - fs.blender_data.SKIN["Subsurface"]) < 1e-6,
         "the head has not the face's skin material")
 for name in ("FaceSketch Eyebrows", "FaceSketch Eyelashes"):
     mat = bpy.data.objects[name].data.materials[0]
-    b = next(n for n in ops.node_tree(mat).nodes if n.type == 'BSDF_PRINCIPLED')
+    b = next(n for n in fs.blender_data.node_tree(mat).nodes if n.type == 'BSDF_PRINCIPLED')
     c.check(b.inputs["Alpha"].is_linked, f"{name}: the texture's alpha is not the BSDF's alpha")
     if hasattr(mat, "surface_render_method"):
         c.equal(mat.surface_render_method, 'DITHERED', f"{name} render method")
-c.check("blue_eye" in (ops.material_image(bpy.data.objects["FaceSketch Eyes"]).filepath or ""),
+c.check("blue_eye" in (fs.blender_data.material_image(bpy.data.objects["FaceSketch Eyes"]).filepath or ""),
         "the eyes do not have the blue iris")
+# only the cards blend: head skin, eyes, teeth and tongue are opaque, one image each
+for name in ("FaceSketch Head", "FaceSketch Eyes", "FaceSketch Teeth", "FaceSketch Tongue"):
+    mat = bpy.data.objects[name].data.materials[0]
+    nodes = fs.blender_data.node_tree(mat).nodes
+    b = next(n for n in nodes if n.type == 'BSDF_PRINCIPLED')
+    c.check(not b.inputs["Alpha"].is_linked and b.inputs["Alpha"].default_value == 1.0,
+            f"{name}: its material is not opaque")
+    if not hasattr(mat, "surface_render_method") and name != "FaceSketch Head":  # < 4.2
+        c.equal(mat.blend_method, 'OPAQUE', f"{name} blend method")
+for name in PARTS + ("FaceSketch Head",):
+    nodes = fs.blender_data.node_tree(bpy.data.objects[name].data.materials[0]).nodes
+    c.equal(len([n for n in nodes if n.type == 'TEX_IMAGE']), 1, f"{name}: image nodes")
+eyes_obj = bpy.data.objects["FaceSketch Eyes"]
+eye_part = core.head.head_model(sess.reconstructor(fs.preferences.model_dir())).part_assets(
+    "HighPolyEyes")
+c.check(0 < len(eyes_obj.data.polygons) < len(eye_part["face_sizes"]) and
+        len(eyes_obj.data.vertices) == len(eye_part["ref"]),
+        f"the eyes' cornea shell is not left out ({len(eyes_obj.data.polygons)} faces)")
 c.check(np.allclose(np.array(head.matrix_world), np.array(face.matrix_world)),
         "the head is not placed like the face")
 
 # ---- shape keys: the bundle's expressions.npz order
-model = ops.model_dir()
+model = fs.preferences.model_dir()
 npz = np.load(model / "head" / "expressions.npz")
 names = [str(n) for n in npz["names"]]
 keys = head.data.shape_keys
@@ -155,6 +158,45 @@ print(f"jawOpen lowers the chin by {drop:.1f} mm")
 c.check(drop >= 8.0, f"jawOpen lowers the chin by {drop:.1f} mm only")
 evaluated_mm(head)
 
+
+# ---- the parts: the same keys, driven by the head's (one slider moves all)
+def part_mm(name):
+    """A part's evaluated vertices (mm, model frame) under the head's current key values."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    dg.update()
+    ev = bpy.data.objects[name].evaluated_get(dg)
+    me = ev.to_mesh()
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    return core.blender_logic.blender_to_model(co.reshape(-1, 3))
+
+
+for name in PARTS:
+    pk = bpy.data.objects[name].data.shape_keys
+    c.equal([k.name for k in pk.key_blocks] if pk else [], ["Basis"] + names,
+            f"{name} shape keys")
+    drv = pk.animation_data.drivers if pk and pk.animation_data else []
+    c.equal(len(drv), 57, f"{name}: drivers on its keys")
+    ok = all(d.driver.is_valid and d.driver.variables[0].targets[0].id == head.data.shape_keys
+             and d.driver.variables[0].targets[0].data_path == d.data_path for d in drv)
+    c.check(ok, f"{name}: its keys are not driven by the head's keys of the same name")
+teeth0, eyes0, lash0 = part_mm("FaceSketch Teeth"), part_mm("FaceSketch Eyes"), \
+    part_mm("FaceSketch Eyelashes")
+evaluated_mm(head, "jawOpen")
+teeth1, eyes1 = part_mm("FaceSketch Teeth"), part_mm("FaceSketch Eyes")
+dy = teeth1[:, 1] - teeth0[:, 1]
+print(f"jawOpen on the head's slider: teeth dy from {dy.min():.1f} to {dy.max():.1f} mm")
+c.check(dy.min() <= -5.0 and np.percentile(np.abs(dy), 30) < 1.0,
+        f"jawOpen does not lower the lower teeth (and keep the upper): {dy.min():.1f} mm")
+c.check(np.abs(eyes1 - eyes0).max() < 1e-3, "the eyes move with jawOpen")
+evaluated_mm(head, "eyeBlink_L")
+lash1 = part_mm("FaceSketch Eyelashes")
+ld = lash1 - lash0
+c.check(ld[lash0[:, 0] > 0, 1].min() <= -3.0 and np.abs(ld[lash0[:, 0] < 0]).max() < 0.5,
+        f"eyeBlink_L does not close the left lashes: {ld[:, 1].min():.1f} mm")
+evaluated_mm(head)
+
 # ---- re-run: replaced in place, nothing leaks
 before = counts() + (len(bpy.data.shape_keys),)
 c.equal(bpy.ops.facesketch.reconstruct(), {'FINISHED'}, "reconstruct again")
@@ -182,13 +224,13 @@ c.check(all(bpy.data.objects[n].parent == bpy.data.objects["FaceSketch Head"] fo
         "the parts are not the rebuilt head's children")
 head = bpy.data.objects["FaceSketch Head"]
 c.equal(len(head.data.shape_keys.key_blocks), 58, "shape keys after re-run")
-c.check("green_eye" in ops.material_image(bpy.data.objects["FaceSketch Eyes"]).filepath,
+c.check("green_eye" in fs.blender_data.material_image(bpy.data.objects["FaceSketch Eyes"]).filepath,
         "the iris did not change")
 
 # ---- live update: the head, its parts and its keys follow a drag
 s.live_update = True
 s.mirror = True
-empties = ops.landmark_empties(scene)
+empties = fs.scene.landmark_empties(scene)
 i = [o["fs_name"] for o in empties].index("mouth_0")
 
 
@@ -198,7 +240,15 @@ def data_co(obj):
     return co.reshape(-1, 3)
 
 
+def key_co(obj, key):
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.shape_keys.key_blocks[key].data.foreach_get("co", co)
+    return co
+
+
+teeth_obj = bpy.data.objects["FaceSketch Teeth"]
 h0, e0 = data_co(head), data_co(bpy.data.objects["FaceSketch Eyes"])
+t0, tj0 = key_co(teeth_obj, "Basis"), key_co(teeth_obj, "jawOpen")
 jaw_key0 = np.empty(h0.size, np.float32)
 head.data.shape_keys.key_blocks["jawOpen"].data.foreach_get("co", jaw_key0)
 head.data.shape_keys.key_blocks["jawOpen"].value = 0.5  # a key in use follows during the drag
@@ -222,6 +272,11 @@ head.data.shape_keys.key_blocks["Basis"].data.foreach_get("co", basis)
 c.check(np.abs(basis - h1.ravel()).max() < 1e-7, "the Basis key is not the new mesh")
 c.check(np.abs((jaw_key1 - h1.ravel()) - (jaw_key0 - h0.ravel())).max() < 1e-6,
         "jawOpen (in use) did not follow the drag as basis + the same delta")
+t1, tj1 = key_co(teeth_obj, "Basis"), key_co(teeth_obj, "jawOpen")
+c.check(np.abs(t1 - data_co(teeth_obj).ravel()).max() < 1e-7 and np.abs(t1 - t0).max() > 0,
+        "the teeth's Basis key did not follow the drag")
+c.check(np.abs((tj1 - t1) - (tj0 - t0)).max() < 1e-6,
+        "the teeth's jawOpen (in use) did not follow the drag as basis + the same delta")
 head.data.shape_keys.key_blocks["jawOpen"].value = 0.0
 final = evaluated_mm(head)
 c.check(np.abs(final[hm.face_index] - sess.last_solve.vertices).max() < 0.01,
@@ -240,31 +295,24 @@ evaluated_mm(head)
 # ---- a drag end that picks other training faces: the head's texture follows the face's (the
 # same background job, texture_job; at once in background mode), as make_head makes it
 HEAD_IMAGE = "FaceSketch Head Texture"
-head_px0 = ops.image_to_array(bpy.data.images[HEAD_IMAGE])
+head_px0 = fs.blender_data.image_to_array(bpy.data.images[HEAD_IMAGE])
 key0 = sess.face_texture_key
 synth = rec.texture_synthesizer(bpy.data.images[HEAD_IMAGE].size[0])
-st = ops.settings_of(scene)
+st = fs.scene.settings_of(scene)
 tone = next((t for t in range(10) if t != s.skin_tone and core.session.texture_key(
-    synth.size, synth.search(sess.last_solve.landmarks3d, st.gender, st.ethnicity, t)) != key0),
-    None)
+    synth.size, synth.search(sess.last_solve.landmarks3d, st.gender, st.ethnicity, t), t)
+    != key0), None)
 c.check(tone is not None, "no skin tone picks other texture faces (the check needs one)")
 s.skin_tone = tone if tone is not None else s.skin_tone
-empties[i].location.x -= 0.001
-bpy.context.view_layer.update()
-if not sess.throttle.pending:
-    handlers.landmarks_changed(scene)
-sess.throttle.last_run = -1e9
-handlers.live_step()
-sess.throttle.last_change = -1e9  # the drag ends
-handlers.live_step()
+drag_and_release(fs, empties[i], -0.001)
 c.check(sess.job is None and sess.face_texture_key != key0,
         f"the drag end did not rebuild the face texture ({sess.face_texture_key} vs {key0})")
 him = bpy.data.images.get(HEAD_IMAGE)
-head_px1 = ops.image_to_array(him)
+head_px1 = fs.blender_data.image_to_array(him)
 moved = float(np.abs(head_px1 - head_px0).max())
 print(f"drag end with other texture faces: the head texture changes by up to {moved:.3f}")
 c.check(moved > 0.02, f"the head texture did not follow the face texture ({moved:.4f})")
-c.check(ops.material_image(head) == him, "the head's material does not show the head texture")
+c.check(fs.blender_data.material_image(head) == him, "the head's material does not show the head texture")
 want, tinfo = core.head.head_texturer(rec, synth.size).make(
     sess.face_texture, int(core.blender_head.texture_subject(sess.face_texture_key) or 0), None)
 d = float(np.abs(head_px1 - want).max())
@@ -275,16 +323,45 @@ if c.check(him.packed_file is not None, "the head texture is not packed after th
     d = float(np.abs(core.images.read_image(f)[..., :3] - head_px1).max())
     c.check(d <= 1.0 / 255 + 1e-6, f"the head texture's packed copy is not the new one ({d:.4f})")
 bmat = bpy.data.objects["FaceSketch Eyebrows"].data.materials[0]
-bb = next(n for n in ops.node_tree(bmat).nodes if n.type == 'BSDF_PRINCIPLED')
+bb = next(n for n in fs.blender_data.node_tree(bmat).nodes if n.type == 'BSDF_PRINCIPLED')
 tint = core.blender_head.srgb_to_linear(core.head.brow_tint(tinfo["skin_rgb"]))
-c.check(np.allclose(tuple(ops.bsdf_input(bb, "Base Color").default_value)[:3], tint, atol=1e-4),
+c.check(np.allclose(tuple(fs.blender_data.bsdf_input(bb, "Base Color").default_value)[:3], tint, atol=1e-4),
         "the eyebrows' colour did not follow the head texture's skin colour")
 s.live_update = False
 
 # ---- glTF: the head and its parts, the keys as named morph targets
 glb = tmp / "head.glb"
-c.equal(bpy.ops.facesketch.export_face(filepath=str(glb), format='GLTF'), {'FINISHED'},
-        "export_face glTF")
+
+
+def captured(call):
+    """call()'s result and what it printed (stdout and stderr, at the file descriptors: the
+    glTF exporter's log handler writes to the streams it was made with)."""
+    import os
+    import tempfile
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile(mode="w+") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            r = call()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+        f.seek(0)
+        text = f.read()
+    print(text)
+    return r, text.splitlines()
+
+
+r, gltf_log = captured(lambda: bpy.ops.facesketch.export_face(filepath=str(glb), format='GLTF'))
+c.equal(r, {'FINISHED'}, "export_face glTF")
 if c.check(glb.is_file(), "no glb written"):
     import struct
 
@@ -293,6 +370,15 @@ if c.check(glb.is_file(), "no glb written"):
     doc = json.loads(raw[20:20 + n])
     node_names = sorted(nd.get("name") for nd in doc.get("nodes", []))
     print(f"glTF nodes: {node_names}")
+    warned = [ln for ln in gltf_log if "More than one shader node tex image" in ln]
+    c.check(not warned, f"the glTF exporter warns: {warned}")
+    modes = {m.get("name"): m.get("alphaMode", "OPAQUE") for m in doc.get("materials", [])}
+    print(f"glTF alpha modes: {modes}")
+    for name in PARTS + ("FaceSketch Head",):
+        mname = bpy.data.objects[name].data.materials[0].name
+        want = ("OPAQUE",) if name not in ("FaceSketch Eyebrows", "FaceSketch Eyelashes") \
+            else ("BLEND", "MASK")
+        c.check(modes.get(mname) in want, f"glTF alphaMode of {mname}: {modes.get(mname)}")
     c.check("FaceSketch Head" in node_names and all(p in node_names for p in PARTS),
             f"glTF nodes {node_names}")
     c.check("FaceSketch Face" not in node_names, "the hidden face was exported with the head")
@@ -305,11 +391,35 @@ if c.check(glb.is_file(), "no glb written"):
     bpy.ops.import_scene.gltf(filepath=str(glb))
     new = [o for o in bpy.data.objects if o not in existing and o.type == 'MESH'
            and o.data.shape_keys is not None]
-    if c.check(len(new) == 1, f"re-import: {len(new)} meshes with shape keys"):
-        back = [k.name for k in new[0].data.shape_keys.key_blocks]
-        c.equal(back[1:], names, "shape key names after the glTF round trip")
+    for m in doc["meshes"]:
+        c.equal((m.get("extras") or {}).get("targetNames"), names,
+                f"glTF targetNames of {m.get('name')}")
+    if c.check(len(new) == 1 + len(PARTS), f"re-import: {len(new)} meshes with shape keys"):
+        for o in new:
+            back = [k.name for k in o.data.shape_keys.key_blocks]
+            c.equal(back[1:], names, f"{o.name}: shape key names after the glTF round trip")
     for o in [o for o in bpy.data.objects if o not in existing]:
         bpy.data.objects.remove(o)
+
+# ---- Output: Face after a head: the head and its parts are hidden (with a report), live
+# update leaves them alone; Output: Head shows them again
+scene.facesketch.output = 'FACE'
+r, log = captured(lambda: bpy.ops.facesketch.reconstruct())
+c.equal(r, {'FINISHED'}, "Output: Face after the head")
+for name in ("FaceSketch Head",) + PARTS:
+    o = bpy.data.objects[name]
+    c.check(o.hide_render and not o.visible_get(), f"{name} is still shown with Output: Face")
+c.check(not bpy.data.objects["FaceSketch Face"].hide_get(), "the face is hidden with Output: Face")
+c.check(any("hid FaceSketch Head" in ln for ln in log), f"no report of the hidden head: {log}")
+c.check(fs.package.head_objects.live_update(rec, bpy.data.objects["FaceSketch Face"],
+                                            sess.last_solve.vertices) is None,
+        "live update moves the hidden head")
+scene.facesketch.output = 'HEAD'
+c.equal(bpy.ops.facesketch.reconstruct(), {'FINISHED'}, "Output: Head again")
+for name in ("FaceSketch Head",) + PARTS:
+    o = bpy.data.objects[name]
+    c.check(not o.hide_render and o.visible_get(), f"{name} is not shown again with Output: Head")
+c.check(bpy.data.objects["FaceSketch Face"].hide_get(), "the face is not hidden under the head")
 
 # ---- a bundle without its head file: ERROR naming it, FACE still works
 bad = tmp / "model_nohead"

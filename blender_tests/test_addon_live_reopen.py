@@ -42,7 +42,7 @@ def world(name):
 
 
 face0, toon0 = world("FaceSketch Face"), world("FaceSketch Cartoon")
-empties = ops.landmark_empties(scene)
+empties = facesketch.scene.landmark_empties(scene)
 i = [o["fs_name"] for o in empties].index("mouth_0")
 empties[i].location.x -= 0.012
 bpy.context.view_layer.update()

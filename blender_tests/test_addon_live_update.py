@@ -25,7 +25,7 @@ sess = facesketch.core.session.get()
 scene = bpy.context.scene
 reconstruct_example(c)
 face = bpy.data.objects["FaceSketch Face"]
-rec = sess.reconstructor(facesketch.operators.model_dir())
+rec = sess.reconstructor(facesketch.preferences.model_dir())
 
 
 def world_vertices():
@@ -35,7 +35,7 @@ def world_vertices():
     return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
 
 
-empties = facesketch.operators.landmark_empties(scene)
+empties = facesketch.scene.landmark_empties(scene)
 names = [o.name for o in empties]
 i = [o["fs_name"] for o in empties].index("mouth_0")  # a mouth corner (subject's right)
 perm = sess.mirror_permutation()
@@ -44,7 +44,7 @@ scene.facesketch.mirror = True
 scene.facesketch.live_update = True
 before = world_vertices()
 partner_before = np.array(empties[j].location)
-axis = facesketch.core.blender_logic.mirror_axis_x(facesketch.operators.empties_local(empties), perm)
+axis = facesketch.core.blender_logic.mirror_axis_x(facesketch.scene.empties_local(empties), perm)
 dx = 0.012  # 12 mm outwards in sketch-local x (~40 px)
 empties[i].location.x += dx
 bpy.context.view_layer.update()  # fires depsgraph_update_post -> landmarks_changed
@@ -77,7 +77,7 @@ c.check(not sess.throttle.stale_texture, "texture was not re-synthesised after t
 times = []
 for k in range(10):
     empties[i].location.x += 0.0005 * (1 if k % 2 else -1)
-    sess.tracker.remember(facesketch.operators.empties_local(empties))
+    sess.tracker.remember(facesketch.scene.empties_local(empties))
     t0 = time.perf_counter()
     handlers.live_resolve(bpy.context, scene)
     times.append((time.perf_counter() - t0) * 1000.0)

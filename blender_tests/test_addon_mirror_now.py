@@ -20,25 +20,25 @@ tmp, fs = install_extension()
 reconstruct_example(c)
 scene = bpy.context.scene
 ops, bl = fs.operators, fs.core.blender_logic
-empties = ops.landmark_empties(scene)
+empties = fs.scene.landmark_empties(scene)
 perm = fs.core.session.get().mirror_permutation()
-local = ops.empties_local(empties)
+local = fs.scene.empties_local(empties)
 shift = 0.012  # metres in the sketch's frame (~40 px of the 0.3 m sketch)
 local[:, 0] += shift
 rng = np.random.default_rng(0)
 right = [i for i, o in enumerate(empties) if "right" in o.get("fs_region", "")]
 local[right, :2] += rng.normal(0, 0.002, (len(right), 2))
-ops.set_empties_local(empties, local)
+fs.scene.set_empties_local(empties, local)
 bpy.context.view_layer.update()
 left = [i for i, o in enumerate(empties) if "left" in o.get("fs_region", "")]
 for i, o in enumerate(empties):
     o.select_set(i in left)
-before = ops.empties_local(empties)
+before = fs.scene.empties_local(empties)
 axis = bl.mirror_axis_x(before, perm)
 c.check(abs(axis - (bl.mirror_axis_x(before - [shift, 0, 0][:before.shape[1]], perm) + shift)) < 1e-9,
         "mirror_axis_x does not follow a sideways shift")
 c.equal(bpy.ops.facesketch.mirror_landmarks(), {'FINISHED'}, "mirror_landmarks")
-after = ops.empties_local(empties)
+after = fs.scene.empties_local(empties)
 c.check(np.abs(after[left] - before[left]).max() < 1e-9, "the selected empties moved")
 err = []
 for i in left:

@@ -63,12 +63,12 @@ c.check(not op.reconstruct.poll(), "reconstruct not greyed out without landmarks
 r, msg = run(lambda: op.reconstruct())
 c.check(r == {'CANCELLED'} and "landmarks" in msg.lower(), f"reconstruct without landmarks: {msg!r}")
 c.equal(op.place_landmarks(), {'FINISHED'}, "place_landmarks after the collection was deleted")
-c.equal(len(ops.landmark_empties(scene)), 83, "landmarks again")
+c.equal(len(facesketch.scene.landmark_empties(scene)), 83, "landmarks again")
 c.equal(op.reconstruct(), {'FINISHED'}, "reconstruct")
 
 # the model replaced (crafted) and deleted while Blender runs
 bundle = tmp / "bundle"
-shutil.copytree(Path(ops.model_dir()), bundle)
+shutil.copytree(Path(facesketch.preferences.model_dir()), bundle)
 prefs = bpy.context.preferences.addons[MODULE].preferences
 prefs.model_path = str(bundle)
 c.equal(op.load_model(), {'FINISHED'}, "load_model of the copied bundle")

@@ -58,10 +58,10 @@ c.check(any("cartoon" in (t or "") for t in events("begin")) and events("end"),
         f"Make Cartoon shows no progress: {list(feedback.HISTORY)}")
 c.check(events("status") and events("status")[-1] is None, "Make Cartoon leaves its status text")
 
-rec = ops.reconstructor(bpy.context)
+rec = fs.scene.reconstructor(bpy.context)
 synth = rec.texture_synthesizer(512)
-st = ops.settings_of(scene)
-empties = ops.landmark_empties(scene)
+st = fs.scene.settings_of(scene)
+empties = fs.scene.landmark_empties(scene)
 i = [o["fs_name"] for o in empties].index("mouth_0")
 toon = bpy.data.objects[bl.CARTOON_OBJECT]
 
@@ -73,7 +73,7 @@ def cartoon_vertices():
 
 
 def image(name):
-    return ops.image_to_array(bpy.data.images[name])
+    return fs.blender_data.image_to_array(bpy.data.images[name])
 
 
 def drag(dx):
@@ -122,7 +122,7 @@ c.check(not sess.throttle.stale_texture, "the texture is still stale")
 human, _rep = synth.synthesize(sess.last_solve.landmarks3d, st.gender, st.ethnicity, st.skin_tone)
 d = float(np.abs(image(bl.FACE_OBJECT + " Texture") - human).max())
 c.check(d <= 1.0 / 255 + 1e-6, f"the face texture is not the synthesis of the landmarks ({d:.4f})")
-cs = ops.cs_face_from_object(rec, s.cartoon_object)
+cs = fs.faces.cs_face_from_object(rec, s.cartoon_object)
 want = synth.cartoon_texture(human, cs.texture, float(s.cartoon_weight), bl.cli_word(s.cartoon_color))
 d = float(np.abs(image(bl.CARTOON_OBJECT + " Texture") - want).max())
 c.check(d <= 1.0 / 255 + 1e-6, f"the cartoon texture is not rebuilt from the face's ({d:.4f})")

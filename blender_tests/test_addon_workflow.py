@@ -78,7 +78,7 @@ def check_scene(where):
 check_scene("after the workflow")
 # The face lies over the sketch: its landmark vertices project onto the empties (front view).
 face = bpy.data.objects["FaceSketch Face"]
-rec = facesketch.core.session.get().reconstructor(facesketch.operators.model_dir())
+rec = facesketch.core.session.get().reconstructor(facesketch.preferences.model_dir())
 lmv = rec.landmark_vertices
 mw = np.array(face.matrix_world)
 co = np.empty(len(face.data.vertices) * 3, np.float32)

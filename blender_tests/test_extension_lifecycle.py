@@ -22,8 +22,8 @@ ops = bpy.ops.facesketch
 scene = bpy.context.scene
 ext_dir = Path(fs.package.__file__).resolve().parent
 c.check((ext_dir / "model" / "bundle.json").is_file(), f"no model bundle in {ext_dir}")
-c.check(fs.operators.model_dir().resolve() == (ext_dir / "model").resolve(),
-        f"model resolved to {fs.operators.model_dir()}, not the bundled one")
+c.check(fs.preferences.model_dir().resolve() == (ext_dir / "model").resolve(),
+        f"model resolved to {fs.preferences.model_dir()}, not the bundled one")
 
 c.equal(ops.import_sketch(filepath=str(EXAMPLE / "sketch.png")), {'FINISHED'}, "import_sketch")
 c.equal(ops.detect_landmarks(), {'FINISHED'}, "detect_landmarks")
@@ -61,7 +61,7 @@ def verts():
 
 scene.facesketch.live_update = True
 before = verts()
-empties = fs.operators.landmark_empties(scene)
+empties = fs.scene.landmark_empties(scene)
 empties[50].location.x += 0.01
 bpy.context.view_layer.update()
 for _ in range(3):

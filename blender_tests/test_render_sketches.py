@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO / "tools" / "blender"))
 
 from fs_addon_util import Checks  # noqa: E402
 import render_sketches  # noqa: E402
-from facesketch.core import sketches  # noqa: E402
+from facesketch.building import sketches  # noqa: E402
 from facesketch.core.obj import write_obj  # noqa: E402
 from facesketch.core.paths import model_dir  # noqa: E402
 

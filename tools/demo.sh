@@ -17,39 +17,25 @@
 # most two), combined into build/demo/head.png (docs/head.png with FACESKETCH_DEMO_UPDATE_DOCS=1;
 # FACESKETCH_DEMO_HEAD=0 skips it; _HEAD_SIZE default 384 px, _HEAD_SAMPLES default 24).
 # Environment: BLENDER (default /usr/bin/blender), FACESKETCH_DEMO_OUT (default build/demo),
-# FACESKETCH_DEMO_SAMPLES (default 16).
+# FACESKETCH_DEMO_SAMPLES (default 16), FACESKETCH_DEMO_CARTOONS (default "goblin toon").
 set -euo pipefail
-here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-repo="$(dirname "$here")"
-cd "$repo"
+source "$(dirname "${BASH_SOURCE[0]}")/lib/blender_render.sh"  # cd repo, blender, render, fontarg
 
-blender="${BLENDER:-/usr/bin/blender}"
-# Debian's Blender takes its Python home from the first python3 on PATH: put its own first.
-export PATH="$(dirname "$(readlink -f "$blender" 2>/dev/null || echo "$blender")"):$PATH"
 out="${FACESKETCH_DEMO_OUT:-build/demo}"
 samples="${FACESKETCH_DEMO_SAMPLES:-16}"
+render_size=512 render_samples="$samples" render_view=three_quarter
+# the cartoon styles shown (all six bundled ones are in docs/cartoon_styles.png)
+cartoons="${FACESKETCH_DEMO_CARTOONS:-goblin toon}"
 example="data/example"
 # held-out subject 0 (mh2_000) of build/model/dataset/subjects.json: see data/example/README.md
 gender=female
 ethnicity=european
 
-for tool in montage convert; do
-  command -v "$tool" >/dev/null || { echo "demo.sh: ImageMagick '$tool' not found" >&2; exit 2; }
-done
-[ -x "$blender" ] || { echo "demo.sh: Blender not found at $blender (set BLENDER)" >&2; exit 2; }
 [ -f "$example/sketch_landmarks.json" ] || {
   echo "demo.sh: $example/sketch_landmarks.json missing (run tools/make_example.py)" >&2; exit 2; }
 
 mkdir -p "$out"
 out="$(realpath "$out")"
-
-render() {  # render OBJ PNG
-  "$blender" --background --factory-startup --python-exit-code 1 \
-    --python tools/blender/render_face.py -- \
-    --obj "$1" --out "$2" --size 512 --samples "$samples" --view three_quarter \
-    > "$out/blender.log" 2>&1 || { cat "$out/blender.log" >&2; echo "demo.sh: render of $1 failed" >&2; exit 1; }
-  grep '^render_face:' "$out/blender.log" || true
-}
 
 landmarks="$example/sketch_landmarks.json"
 sketch_label="sketch"
@@ -71,9 +57,8 @@ panels=("$out/human.png")
 labels=("reconstruction")
 
 if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; then
-  shopt -s nullglob
-  for cs in data/cartoon/*/face.obj; do
-    name="$(basename "$(dirname "$cs")")"
+  for name in $cartoons; do
+    cs="data/cartoon/$name/face.obj"
     echo "demo.sh: cartoon variant '$name'"
     tools/facesketch reconstruct "$landmarks" --out "$out/cartoon_$name" \
       --gender "$gender" --ethnicity "$ethnicity" \
@@ -82,7 +67,6 @@ if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; the
     panels+=("$out/cartoon_$name.png")
     labels+=("cartoon: $name")
   done
-  shopt -u nullglob
 else
   echo "demo.sh: this build has no --cartoon yet; skipping the cartoon variants"
 fi
@@ -100,9 +84,6 @@ print(" ".join(f"circle {x * s:.1f},{y * s:.1f} {x * s + 2.2:.1f},{y * s:.1f}" f
 fi
 convert "$example/sketch.png" -colorspace sRGB -type TrueColor -resize 512x512 "${dots[@]}" \
   "$out/sketch_512.png"
-font=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
-fontarg=()
-if [ -f "$font" ]; then fontarg=(-font "$font"); fi
 args=(-pointsize 22 "${fontarg[@]}" -label "$sketch_label" "$out/sketch_512.png")
 for i in "${!panels[@]}"; do
   args+=(-label "${labels[$i]}" "${panels[$i]}")
@@ -153,11 +134,10 @@ if [ "${FACESKETCH_DEMO_HEAD:-1}" = 1 ] &&
   convert "$out/sketch_512.png" -resize "${head_size}x${head_size}" "$out/sketch_head.png"
   if tools/facesketch reconstruct --help 2>/dev/null | grep -q -- '--cartoon'; then
     # one cartoon head per row (the goblin's and the toon's, or what data/cartoon holds)
-    shopt -s nullglob
     k=0
-    for cs in data/cartoon/*/face.obj; do
+    for name in $cartoons; do
       [ "$k" -lt 2 ] || break
-      name="$(basename "$(dirname "$cs")")"
+      cs="data/cartoon/$name/face.obj"
       echo "demo.sh: cartoon head '$name'"
       tools/facesketch reconstruct "$landmarks" --out "$out/head_cartoon_$name" --output head \
         --gender "$gender" --ethnicity "$ethnicity" \
@@ -170,7 +150,6 @@ if [ "${FACESKETCH_DEMO_HEAD:-1}" = 1 ] &&
       fi
       k=$((k + 1))
     done
-    shopt -u nullglob
   fi
   args=(-pointsize 20 "${fontarg[@]}")
   for i in "${!hpanels[@]}"; do args+=(-label "${hlabels[$i]}" "${hpanels[$i]}"); done

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Sculpt and paint the two bundled cartoon-style faces (CS-faces, paper section 6.2/7.2, Fig. 7).
+"""Sculpt and paint the six bundled cartoon-style faces (CS-faces, paper section 6.2/7.2, Fig. 7).
 
 Each CS-face is the face template deformed by smooth, landmark-anchored warps (radial falloffs
 around landmark handles, monotone 1D stretches and a star-shaped jaw warp; every warp has a
@@ -10,7 +10,7 @@ gradients; feature shapes placed from the 83 landmarks). Nothing is taken from t
 Writes ``data/cartoon/<name>/{face.obj, face.mtl, texture.png}`` (template topology, vertex order
 and UVs; 512 by 512 texture) and the preview ``docs/cartoon_faces.png``.
 
-Run from the repository root:  /usr/bin/python3.11 tools/make_cartoon_faces.py
+Run from the repository root:  build/venv/bin/python tools/make_cartoon_faces.py
             [--out DIR] [--preview PNG | --no-preview] [--data DIR]
 Deterministic: the same inputs give byte-identical files.
 """
@@ -31,10 +31,10 @@ from facesketch.core import images  # noqa: E402
 from facesketch.core import landmarks83  # noqa: E402
 from facesketch.core import native as native_mod  # noqa: E402
 from facesketch.core import obj  # noqa: E402
-from facesketch.core import template as T  # noqa: E402
+from facesketch.building import template as T  # noqa: E402
 
 TEXTURE_SIZE = 512
-FACES = ("toon", "goblin")
+FACES = ("toon", "goblin", "anime", "chibi", "caricature", "elf")
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,30 +201,47 @@ class Handles:
         return self.t.uv[self.idx[name]].copy()
 
 
-def sculpt_toon(t, h: Handles) -> np.ndarray:
-    """Big eyes, button nose, small mouth, round jaw, big round forehead."""
-    V = t.vertices.copy()
-    # Big forehead first (it moves the brows only a little): stretch up above the brows, widen.
+def big_forehead(V, lift, widen, bulge) -> None:
+    """In place (#V by 3 mm): stretch the head up above the brows (``lift`` = (amount, y0, y1):
+    y += amount * integral of the ramp), widen it (``widen`` = (amount, y0, y1): x scaled by
+    1 + amount * ramp) and push the forehead forward (``bulge`` = (mm, y0, y1, half width x,
+    fade y0, fade y1)). ``y`` is a view of V's column: the widening and bulge see the lifted y."""
     y = V[:, 1]
-    V[:, 1] = y + 0.30 * ramp_integral(y, 30.0, 75.0)
-    V[:, 0] *= 1.0 + 0.10 * ramp(y, 20.0, 95.0)
-    V[:, 2] += 9.0 * ramp(y, 35.0, 80.0) * (1.0 - smootherstep(np.abs(V[:, 0]) / 75.0)) \
-        * (1.0 - ramp(y, 100.0, 160.0))
-    # Round jaw: pull the lower outline toward a circle through the temples.
+    V[:, 1] = y + lift[0] * ramp_integral(y, lift[1], lift[2])
+    V[:, 0] *= 1.0 + widen[0] * ramp(y, widen[1], widen[2])
+    mm, b0, b1, half, f0, f1 = bulge
+    V[:, 2] += mm * ramp(y, b0, b1) * (1.0 - smootherstep(np.abs(V[:, 0]) / half)) \
+        * (1.0 - ramp(y, f0, f1))
+
+
+def round_jaw(V, h) -> np.ndarray:
+    """Pull the lower outline toward a circle through the temples (toon, chibi): #V by 3 mm."""
     c = np.array([0.0, 12.0])
     out_pts = h.region("outline")[:, :2] - c
     ang = np.arctan2(out_pts[:, 1], out_pts[:, 0])
     rad = np.linalg.norm(out_pts, axis=1)
-    R = 0.5 * (rad[0] + rad[-1])
-    gains = (R / rad) ** 0.8
+    gains = (0.5 * (rad[0] + rad[-1]) / rad) ** 0.8
     lower = out_pts[:, 1] < 0
-    ctrl_a = list(ang[lower]) + [0.0, np.pi, 0.5 * np.pi]
-    ctrl_g = list(gains[lower]) + [1.0, 1.0, 1.0]
-    V = star_warp(V, c, ctrl_a, ctrl_g)
-    # Cheeks: a little chubbier (forward and out).
+    return star_warp(V, c, list(ang[lower]) + [0.0, np.pi, 0.5 * np.pi],
+                     list(gains[lower]) + [1.0, 1.0, 1.0])
+
+
+def chubby_cheeks(V, out_mm, forward_mm, axes) -> np.ndarray:
+    """Both cheeks moved out by ``out_mm`` and forward by ``forward_mm`` (falloff ``axes``)."""
     for sx in (-1.0, 1.0):
-        V = translate(V, np.array([sx * 40.0, -22.0, 50.0]), [sx * 2.0, 0.0, 4.0],
-                      (30.0, 25.0, 30.0), 0.0, 1.0)
+        V = translate(V, np.array([sx * 40.0, -22.0, 50.0]), [sx * out_mm, 0.0, forward_mm],
+                      axes, 0.0, 1.0)
+    return V
+
+
+def sculpt_toon(t, h: Handles) -> np.ndarray:
+    """Big eyes, button nose, small mouth, round jaw, big round forehead."""
+    V = t.vertices.copy()
+    # Big forehead first (it moves the brows only a little): stretch up above the brows, widen.
+    big_forehead(V, (0.30, 30.0, 75.0), (0.10, 20.0, 95.0), (9.0, 35.0, 80.0, 75.0, 100.0, 160.0))
+    V = round_jaw(V, h)
+    # Cheeks: a little chubbier (forward and out).
+    V = chubby_cheeks(V, 2.0, 4.0, (30.0, 25.0, 30.0))
     # Button nose: shrink toward the face (mostly in depth).
     nose_c = np.array([0.0, -6.0, 76.0])
     V = flatten_toward(V, nose_c, (0.72, 0.75), 0.45, (18.0, 22.0, 20.0), 0.7, 2.0)
@@ -282,7 +299,126 @@ def sculpt_goblin(t, h: Handles) -> np.ndarray:
     return symmetrise(V, t.mirror)
 
 
-SCULPT = {"toon": sculpt_toon, "goblin": sculpt_goblin}
+def sculpt_anime(t, h: Handles) -> np.ndarray:
+    """Huge eyes, a tiny nose and mouth, a small V-shaped chin, a flat smooth face."""
+    V = t.vertices.copy()
+    y = V[:, 1]
+    V[:, 1] = y + 0.15 * ramp_integral(y, 35.0, 80.0)
+    # V-shaped jaw: narrower toward the chin (x scaled by a factor in (0, 1], det > 0).
+    y = V[:, 1]
+    V[:, 0] *= 1.0 - 0.24 * (1.0 - ramp(y, -85.0, 0.0))
+    V = translate(V, h.p("outline_7"), [0.0, 5.0, 2.0], (35.0, 30.0, 40.0), 0.0, 1.2)
+    # Tiny nose, mostly flattened into the face.
+    V = flatten_toward(V, np.array([0.0, -6.0, 76.0]), (0.55, 0.62), 0.32, (18.0, 22.0, 20.0),
+                       0.7, 2.0)
+    # Tiny mouth.
+    mc = h.region("mouth").mean(axis=0)
+    V = flatten_toward(V, mc + [0.0, 0.0, -2.0], (0.5, 0.7), 0.55, (24.0, 11.0, 20.0), 1.0, 2.4)
+    # Huge eyes, a little taller than wide, centres moved outward so they stay apart.
+    for side in ("eye_left", "eye_right"):
+        ec = h.region(side).mean(axis=0)
+        ec[0] *= 1.10
+        V = scale_about(V, ec, (1.62, 1.78, 1.0), (15.0, 11.0, 15.0), 0.6, 4.0)
+    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 50)
+    return symmetrise(V, t.mirror)
+
+
+def sculpt_chibi(t, h: Handles) -> np.ndarray:
+    """A big round head and forehead over a short lower face with a tiny chin; round chubby
+    cheeks, big low-set eyes, a button nose and a small mouth."""
+    V = t.vertices.copy()
+    # Big forehead: stretch up above the brows, widen and round the upper head.
+    big_forehead(V, (0.45, 30.0, 70.0), (0.16, 10.0, 90.0), (12.0, 35.0, 85.0, 80.0, 120.0, 180.0))
+    V = round_jaw(V, h)
+    # Short lower face: compress below the nose (dy'/dy = 1 - 0.45 ramp > 0).
+    y = V[:, 1]
+    V[:, 1] = y + 0.45 * ramp_integral(-y, 15.0, 60.0)
+    V = chubby_cheeks(V, 3.0, 6.0, (32.0, 26.0, 30.0))
+    # Button nose and a small mouth.
+    V = flatten_toward(V, np.array([0.0, -6.0, 76.0]), (0.62, 0.62), 0.38, (18.0, 22.0, 20.0),
+                       0.7, 2.0)
+    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
+    V = flatten_toward(V, mc + [0.0, 0.0, -2.0], (0.55, 0.7), 0.6, (24.0, 11.0, 20.0), 1.0, 2.4)
+    # Big round eyes.
+    for side in ("eye_left", "eye_right"):
+        ec = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
+        ec[0] *= 1.10
+        V = scale_about(V, ec, (1.5, 1.62, 1.0), (15.0, 11.0, 15.0), 0.6, 3.8)
+    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 50)
+    return symmetrise(V, t.mirror)
+
+
+def sculpt_caricature(t, h: Handles) -> np.ndarray:
+    """Strong features: a big bulbous nose, a wide square jutting jaw and chin, thick lips,
+    small close-set eyes under a heavy brow, a low forehead."""
+    V = t.vertices.copy()
+    y = V[:, 1]
+    # Low forehead: compress above the brows (dy'/dy = 1 - 0.3 ramp > 0).
+    V[:, 1] = y - 0.3 * ramp_integral(y, 45.0, 90.0)
+    # Wide, square jaw: widen below the mouth.
+    y = V[:, 1]
+    V[:, 0] *= 1.0 + 0.2 * (1.0 - ramp(y, -75.0, -15.0))
+    # Jutting chin: forward and down, wide.
+    V = translate(V, h.p("outline_7"), [0.0, -8.0, 11.0], (42.0, 30.0, 40.0), 0.0, 1.2)
+    # Heavy brow ridge.
+    for side in ("brow_left", "brow_right"):
+        bc = h.region(side).mean(axis=0)
+        V = translate(V, bc + [0.0, 2.0, 0.0], [0.0, -2.0, 6.0], (26.0, 11.0, 22.0), 0.3, 1.6)
+    # Big nose: wider and much more prominent, then a bulbous tip.
+    V = flatten_toward(V, np.array([0.0, -6.0, 80.0]), (1.28, 1.3), 1.9, (17.0, 22.0, 18.0),
+                       0.5, 1.8)
+    tip = V[h.idx["nose_11"]].copy()
+    V = scale_about(V, tip - [0.0, 0.0, 5.0], (1.3, 1.25, 1.1), (10.0, 10.0, 10.0), 0.5, 1.8)
+    # Thick lips, pushed forward.
+    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
+    V = scale_about(V, mc, (1.18, 1.45, 1.0), (26.0, 13.0, 22.0), 0.9, 2.2)
+    V = translate(V, mc, [0.0, 0.0, 4.0], (22.0, 13.0, 20.0), 0.4, 1.5)
+    # Small, close-set eyes.
+    for side, sx in (("eye_left", 1.0), ("eye_right", -1.0)):
+        ec = h.region(side).mean(axis=0)
+        V = scale_about(V, ec, (0.78, 0.72, 1.0), (15.0, 10.0, 15.0), 1.1, 2.4)
+        V = translate(V, ec, [-sx * 3.5, 0.0, 0.0], (16.0, 12.0, 16.0), 0.8, 2.2)
+    return symmetrise(V, t.mirror)
+
+
+def sculpt_elf(t, h: Handles) -> np.ndarray:
+    """A long narrow face with a pointed chin, high cheekbones over hollow cheeks, almond eyes
+    slanted up, a long straight nose, thin lips and raised brows."""
+    V = t.vertices.copy()
+    y = V[:, 1]
+    # Longer: the lower face down (dy'/dy = 1 + 0.22 ramp), a taller forehead.
+    V[:, 1] = y - 0.22 * ramp_integral(-y, 0.0, 40.0) + 0.12 * ramp_integral(y, 40.0, 90.0)
+    # Narrow, tapering to a point.
+    y = V[:, 1]
+    V[:, 0] *= 0.94 * (1.0 - 0.26 * (1.0 - ramp(y, -110.0, -5.0)))
+    V = translate(V, V[h.idx["outline_7"]].copy(), [0.0, -7.0, 5.0], (30.0, 30.0, 40.0), 0.0,
+                  1.2)
+    # High cheekbones over hollow cheeks.
+    for sx in (-1.0, 1.0):
+        V = translate(V, np.array([sx * 44.0, 8.0, 45.0]), [sx * 4.0, 4.0, 6.0],
+                      (18.0, 12.0, 20.0), 0.2, 1.5)
+        V = translate(V, np.array([sx * 38.0, -32.0, 45.0]), [-sx * 2.0, 0.0, -5.0],
+                      (16.0, 16.0, 20.0), 0.2, 1.5)
+    # Long straight nose.
+    V = flatten_toward(V, np.array([0.0, -4.0, 80.0]), (0.82, 1.12), 1.35, (14.0, 24.0, 18.0),
+                       0.5, 1.8)
+    # Thin lips.
+    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
+    V = scale_about(V, mc, (0.95, 0.62, 1.0), (24.0, 12.0, 20.0), 1.0, 2.2)
+    # Raised brows, almond eyes slanted up at the outer corners.
+    for side in ("brow_left", "brow_right"):
+        bc = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
+        V = translate(V, bc, [0.0, 4.0, 0.0], (24.0, 10.0, 20.0), 0.3, 1.6)
+    for side, sgn in (("eye_left", 1.0), ("eye_right", -1.0)):
+        ec = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
+        V = scale_about(V, ec, (1.18, 0.82, 1.0), (15.0, 10.0, 15.0), 1.1, 2.6)
+        V = rotate_z_about(V, ec, sgn * np.radians(12.0), (15.0, 11.0, 15.0), 1.1, 2.6)
+    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 20)
+    return symmetrise(V, t.mirror)
+
+
+SCULPT = {"toon": sculpt_toon, "goblin": sculpt_goblin, "anime": sculpt_anime,
+          "chibi": sculpt_chibi, "caricature": sculpt_caricature, "elf": sculpt_elf}
 
 
 # --------------------------------------------------------------------------------------------
@@ -478,7 +614,187 @@ def paint_goblin(P, N, h):
     return img
 
 
-PAINT = {"toon": paint_toon, "goblin": paint_goblin}
+def circle(P2, c, r):
+    """Signed distance to a circle (negative inside)."""
+    return np.hypot(P2[:, 0] - c[0], P2[:, 1] - c[1]) - r
+
+
+def paint_anime(P, N, h):
+    base_top, base_bottom = (0.94, 0.78, 0.97), (0.88, 0.68, 0.94)
+    img = base_shading(P, N, base_top, base_bottom, rim=(0.62, 0.44, 0.80), rim_strength=0.32)
+    P2 = P[:, :2]
+    # Blush with three short hatch strokes on each cheek.
+    for sx in (-1.0, 1.0):
+        mix(img, (0.98, 0.62, 0.80), 0.5 * gauss(P2, (sx * 38.0, -12.0), 11.0, 6.0))
+        for k in range(3):
+            x0 = sx * (30.0 + 6.0 * k)
+            d, _ = polyline_dist(P2, np.array([[x0 - 1.6, -15.0], [x0 + 1.6, -9.0]]))
+            mix(img, (0.90, 0.42, 0.62), 0.8 * aa(d - 0.45))
+    # Eyes: a teal iris ring, a very thick upper lash line with a wing, a thin lower lash.
+    for side in ("eye_left", "eye_right"):
+        e = h.region(side)[:, :2]
+        ec = e.mean(axis=0)
+        d = polygon_sdf(P2, e)
+        below = 1.0 - smootherstep((P2[:, 1] - ec[1]) / 3.0 + 0.5)
+        mix(img, (0.72, 0.52, 0.88), 0.55 * (1.0 - below) * (1.0 - smootherstep(d / 5.5)))
+        paint_eye(img, P2, h, side, liner=(0.10, 0.05, 0.20), inner=(0.05, 0.03, 0.10),
+                  liner_w=0.55, upper_extra=2.6, wing=(6.0, 3.5), ring=((0.10, 0.62, 0.70), 1.6))
+    # Brows: thin short arcs, high above the eyes.
+    for side in ("brow_left", "brow_right"):
+        cl = brow_centreline(h, side)[:, :2] + np.array([0.0, 4.0])
+        d, s = polyline_dist(P2, cl[1:])
+        mix(img, (0.36, 0.20, 0.42), aa(d - (0.5 + 0.7 * smootherstep(s))))
+    # Nose: a tiny shadow dot under the tip; mouth: small pink lips, dark line.
+    tip = h.p("nose_11")[:2]
+    mix(img, (0.66, 0.48, 0.72), 0.7 * gauss(P2, tip + [0.0, -3.0], 1.8, 1.1))
+    m = h.region("mouth")[:, :2]
+    outer, inner = m[0:12], m[12:20]
+    mix(img, (0.96, 0.58, 0.76), 0.8 * aa(polygon_sdf(P2, outer)))
+    mix(img, (0.42, 0.10, 0.26), aa(polygon_sdf(P2, inner) - 0.5))
+    return img
+
+
+def paint_chibi(P, N, h):
+    base_top, base_bottom = (0.68, 0.94, 0.80), (0.56, 0.88, 0.72)
+    img = base_shading(P, N, base_top, base_bottom, rim=(0.30, 0.60, 0.50), rim_strength=0.34)
+    P2 = P[:, :2]
+    # Round blush discs and a forehead shine.
+    for sx in (-1.0, 1.0):
+        mix(img, (1.0, 0.62, 0.70), 0.75 * aa(circle(P2, (sx * 40.0, -14.0), 8.5), 2.0))
+    mix(img, (0.95, 1.0, 0.97), 0.4 * gauss(P2, (-12.0, 72.0), 14.0, 10.0))
+    # Eyes: a wide dark ring with two sparkles on the upper rim.
+    for side in ("eye_left", "eye_right"):
+        e = h.region(side)[:, :2]
+        ec = e.mean(axis=0)
+        paint_eye(img, P2, h, side, liner=(0.12, 0.10, 0.16), inner=(0.06, 0.05, 0.08),
+                  liner_w=1.6, upper_extra=1.2, ring=((0.30, 0.22, 0.40), 1.2))
+        top = e[np.argmax(e[:, 1])]
+        mix(img, (1.0, 1.0, 1.0), aa(circle(P2, top + [-2.5, -0.2], 1.1), 0.4))
+        mix(img, (1.0, 1.0, 1.0), aa(circle(P2, top + [1.8, 0.4], 0.6), 0.3))
+        _ = ec
+    # Brows: short round dashes, high up.
+    for side in ("brow_left", "brow_right"):
+        cl = brow_centreline(h, side)[:, :2]
+        mid = cl[1:4] + np.array([0.0, 6.0])
+        d, _ = polyline_dist(P2, mid)
+        mix(img, (0.20, 0.36, 0.30), aa(d - 1.6))
+    # Nose: a small pink oval; mouth: a little smile, rosy inside.
+    tip = h.p("nose_11")[:2]
+    mix(img, (0.96, 0.62, 0.70), aa(np.hypot((P2[:, 0] - tip[0]) / 1.5, P2[:, 1] - tip[1] + 1.5)
+                                    - 2.0, 0.6))
+    m = h.region("mouth")[:, :2]
+    outer, inner = m[0:12], m[12:20]
+    mix(img, (0.98, 0.56, 0.64), 0.85 * aa(polygon_sdf(P2, outer)))
+    mix(img, (0.50, 0.12, 0.22), aa(polygon_sdf(P2, inner) - 0.8))
+    return img
+
+
+def paint_caricature(P, N, h):
+    base_top, base_bottom = (0.52, 0.66, 0.84), (0.46, 0.60, 0.80)
+    img = base_shading(P, N, base_top, base_bottom, rim=(0.14, 0.20, 0.40), rim_strength=0.6)
+    P2 = P[:, :2]
+    ink = (0.08, 0.09, 0.20)
+    # Stubble over the jaw and upper lip: a fixed hexagonal grid of small dots.
+    gy, gx = np.mgrid[-90.0:-20.0:2.6, -60.0:60.0:2.6]
+    gx = gx + 1.3 * (np.round(gy / 2.6) % 2)
+    dots = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    m = h.region("mouth")[:, :2]
+    keep = (np.hypot(dots[:, 0] / 58.0, (dots[:, 1] + 52.0) / 40.0) < 1.0) \
+        & (polygon_sdf(dots, m[0:12] * [1.15, 1.3] + m.mean(axis=0) * [-0.15, -0.3]) > 1.5)
+    from scipy.spatial import cKDTree
+
+    dd, _ = cKDTree(dots[keep]).query(P2)
+    mix(img, (0.30, 0.38, 0.58), 0.85 * aa(dd - 0.42, 0.35))
+    # Ink lines: nasolabial folds, eye bags, crow's feet, forehead furrows.
+    for sx in (-1.0, 1.0):
+        wing = h.p("nose_6" if sx > 0 else "nose_4")[:2]
+        corner = h.p("mouth_6" if sx > 0 else "mouth_0")[:2]
+        fold = np.stack([wing + [sx * 4.0, 2.0], wing + [sx * 11.0, -10.0],
+                         corner + [sx * 7.0, -2.0], corner + [sx * 6.0, -10.0]])
+        d, s = polyline_dist(P2, fold)
+        mix(img, ink, 0.85 * aa(d - 0.8 * np.sin(np.pi * s) - 0.15))
+        ec = h.region("eye_left" if sx > 0 else "eye_right")[:, :2].mean(axis=0)
+        for k in range(2):
+            bag = np.stack([ec + [-sx * 9.0, -7.0 - 3.0 * k], ec + [0.0, -10.0 - 3.2 * k],
+                            ec + [sx * 9.0, -7.5 - 3.0 * k]])
+            d, s = polyline_dist(P2, bag)
+            mix(img, ink, 0.6 * aa(d - 0.5 * np.sin(np.pi * s)))
+        for a in (-0.35, 0.0, 0.35):
+            o = ec + [sx * 15.0, 0.0]
+            d, s = polyline_dist(P2, np.stack([o, o + [sx * 7.0 * np.cos(a), 7.0 * np.sin(a)]]))
+            mix(img, ink, 0.6 * aa(d - 0.5 * (1.0 - s)))
+    for k, yy in enumerate((50.0, 57.0, 64.0)):
+        cl = np.stack([np.linspace(-32 + 5 * k, 32 - 5 * k, 9),
+                       yy + 2.0 * np.cos(np.linspace(-1.3, 1.3, 9))], axis=1)
+        d, s = polyline_dist(P2, cl)
+        mix(img, ink, 0.7 * aa(d - 0.65 * np.sin(np.pi * s)))
+    # Eyes: small, dark outlined; brows: huge and bushy, meeting over the nose.
+    for side in ("eye_left", "eye_right"):
+        paint_eye(img, P2, h, side, liner=ink, inner=(0.04, 0.04, 0.08), liner_w=1.0,
+                  upper_extra=0.6, ring=((0.96, 0.96, 1.0), 1.2))
+    for side in ("brow_left", "brow_right"):
+        cl = brow_centreline(h, side)[:, :2]
+        cl = np.vstack([cl, [[0.0, cl[-1, 1] - 1.0]]])
+        d, s = polyline_dist(P2, cl)
+        mix(img, (0.06, 0.07, 0.14), aa(d - (2.2 + 1.4 * np.sin(np.pi * np.clip(s, 0, 0.9))),
+                                        1.0))
+    # Nose: rosy bulb with an ink outline around the wings; lips: dark red, inked.
+    tip = h.p("nose_11")[:2]
+    mix(img, (0.80, 0.42, 0.62), 0.6 * gauss(P2, tip + [0.0, -2.0], 10.0, 8.0))
+    for sx in (-1.0, 1.0):
+        n = h.p("nose_6" if sx > 0 else "nose_4")[:2]
+        d, s = polyline_dist(P2, np.stack([n + [sx * 1.0, 8.0], n + [sx * 3.5, 1.0],
+                                           n + [0.0, -4.0], n + [-sx * 7.0, -5.0]]))
+        mix(img, ink, 0.8 * aa(d - 0.7 * np.sin(np.pi * s)))
+    outer, inner = m[0:12], m[12:20]
+    d_out = polygon_sdf(P2, outer)
+    mix(img, (0.62, 0.16, 0.30), aa(d_out))
+    mix(img, ink, 0.8 * aa(np.abs(d_out) - 0.5))
+    mix(img, (0.16, 0.04, 0.08), aa(polygon_sdf(P2, inner) - 0.8))
+    return img
+
+
+def paint_elf(P, N, h):
+    base_top, base_bottom = (0.72, 0.90, 0.93), (0.60, 0.84, 0.88)
+    img = base_shading(P, N, base_top, base_bottom, rim=(0.30, 0.52, 0.62), rim_strength=0.4)
+    P2 = P[:, :2]
+    # A silver sheen along the cheekbones, a soft shadow in the hollows below.
+    for sx in (-1.0, 1.0):
+        d, s = polyline_dist(P2, np.array([[sx * 28.0, 2.0], [sx * 44.0, 8.0], [sx * 56.0, 18.0]]))
+        mix(img, (0.98, 1.0, 1.0), 0.7 * (1.0 - smootherstep(d / 6.0)) * np.sin(np.pi * s))
+        mix(img, (0.56, 0.74, 0.80), 0.45 * gauss(P2, (sx * 38.0, -28.0), 8.0, 12.0))
+    # Eyes: emerald ring, dark liner with a long upswept wing, lilac lid shadow.
+    for side in ("eye_left", "eye_right"):
+        e = h.region(side)[:, :2]
+        ec = e.mean(axis=0)
+        d = polygon_sdf(P2, e)
+        above = smootherstep((P2[:, 1] - ec[1]) / 3.0 + 0.3)
+        mix(img, (0.66, 0.60, 0.86), 0.6 * above * (1.0 - smootherstep(d / 7.0)))
+        paint_eye(img, P2, h, side, liner=(0.06, 0.18, 0.20), inner=(0.03, 0.08, 0.08),
+                  liner_w=0.6, upper_extra=1.0, wing=(9.0, 6.0), ring=((0.08, 0.62, 0.38), 1.6))
+    # Brows: thin, rising to the outer end.
+    for side in ("brow_left", "brow_right"):
+        cl = brow_centreline(h, side)[:, :2] + np.array([0.0, 2.5])
+        cl = cl + np.outer(np.linspace(1.0, 0.0, len(cl)), [0.0, 4.0])  # s = 0 outer: lift it
+        d, s = polyline_dist(P2, cl)
+        mix(img, (0.30, 0.42, 0.46), aa(d - (0.6 + 0.9 * smootherstep(s))))
+    # A small gold-and-teal diamond on the forehead.
+    c = np.array([0.0, 58.0])
+    dia = np.abs(P2[:, 0] - c[0]) / 3.2 + np.abs(P2[:, 1] - c[1]) / 5.5 - 1.0
+    mix(img, (0.86, 0.70, 0.24), aa(dia * 3.0, 0.6))
+    mix(img, (0.10, 0.56, 0.50), aa(dia * 3.0 + 1.4, 0.5))
+    # Nose: a faint highlight along the bridge; lips: thin, lilac.
+    d, _ = polyline_dist(P2, np.array([[0.0, 18.0], [0.0, -8.0]]))
+    mix(img, (1.0, 1.0, 1.0), 0.35 * (1.0 - smootherstep(d / 2.5)))
+    m = h.region("mouth")[:, :2]
+    outer, inner = m[0:12], m[12:20]
+    mix(img, (0.66, 0.54, 0.78), 0.9 * aa(polygon_sdf(P2, outer)))
+    mix(img, (0.24, 0.16, 0.32), aa(polygon_sdf(P2, inner) - 0.5))
+    return img
+
+
+PAINT = {"toon": paint_toon, "goblin": paint_goblin, "anime": paint_anime,
+         "chibi": paint_chibi, "caricature": paint_caricature, "elf": paint_elf}
 
 
 def paint(name, t, h, fs, size=TEXTURE_SIZE):

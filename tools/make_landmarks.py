@@ -17,7 +17,8 @@ sys.path.insert(0, str(REPO / "build" / "python"))
 import numpy as np  # noqa: E402
 
 from facesketch.core import landmarks83 as L  # noqa: E402
-from facesketch.core import template as T  # noqa: E402
+from facesketch.building import template as T  # noqa: E402
+from facesketch.building.landmark_picker import build_landmarks83  # noqa: E402
 from facesketch.core.paths import data_dir  # noqa: E402
 
 COLOURS = {"eye_left": "tab:blue", "eye_right": "tab:cyan", "brow_left": "tab:brown",
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     data = data_dir(args.data)
     t = T.build_template(data)
-    entries = L.build_landmarks83(t, data)
+    entries = build_landmarks83(t, data)
     (REPO / "data").mkdir(exist_ok=True)
     T.save_template_json(t, REPO / "data" / "template.json")
     L.save_landmarks83_json(entries, REPO / "data" / "landmarks83.json")

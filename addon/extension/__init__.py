@@ -8,7 +8,7 @@ registers: its preferences and its sidebar tab say what is wrong instead of fail
 start-up or other add-ons (``fallback``).
 """
 
-_MODULES = ("properties", "preferences", "operators", "panels", "handlers")
+_MODULES = ("properties", "preferences", "operators", "cs_face_wrap", "panels", "handlers")
 _registered: list = []
 
 

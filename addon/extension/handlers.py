@@ -16,10 +16,13 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import operators as ops
-from . import head_objects, texture_job
+from . import faces, head_objects, preferences, texture_job
+from . import scene as sc
+from .feedback import Progress
+from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
 from facesketch.core import session as _session
+from facesketch.core.landmark_file import NUM_LANDMARKS
 
 _TIMER_SCENE = {"name": None}
 
@@ -27,11 +30,11 @@ _TIMER_SCENE = {"name": None}
 def landmarks_changed(scene):
     """Look for moved landmarks; mirror them and request a live re-solve. Returns the moved
     indices (also those moved by the mirror)."""
-    empties = ops.landmark_empties(scene, required=False)
+    empties = sc.landmark_empties(scene, required=False)
     if empties is None:
         return []
     sess = _session.get()
-    local = ops.empties_local(empties)
+    local = sc.empties_local(empties)
     prev = None if sess.tracker.last is None else sess.tracker.last.copy()
     moved = sess.tracker.changed(local)
     if len(moved) == 0:
@@ -40,7 +43,7 @@ def landmarks_changed(scene):
     for i in moved:
         empties[i]["fs_placed"] = True
     moved = list(moved)
-    if s.mirror and prev is not None and len(moved) < 83:
+    if s.mirror and prev is not None and len(moved) < NUM_LANDMARKS:
         perm = sess.mirror_permutation()
         new = bl.mirror_deltas(prev, local, moved, perm)
         partners = [int(perm[i]) for i in moved if perm[i] != i and perm[i] not in moved]
@@ -93,13 +96,13 @@ def live_resolve(context=None, scene=None):
         return None
     sess = _session.get()
     ctx = _Ctx(context, scene)
-    rec = sess.loaded(ops.model_dir(ctx))  # one stat: this runs many times a second
+    rec = sess.loaded(preferences.model_dir(ctx))  # one stat: this runs many times a second
     if rec is None:
         # a reopened .blend (or a new session) with Live update on: the face was reconstructed
         # before, so load the model now rather than ignore the drag
-        with ops._Progress(ctx, "loading the model for live update") as progress:
-            rec = ops.reconstructor(ctx, progress)
-    face, solve = ops.solve_face(ctx, rec, with_texture=False)
+        with Progress(ctx, "loading the model for live update") as progress:
+            rec = sc.reconstructor(ctx, progress)
+    face, solve = faces.solve_face(ctx, rec, with_texture=False)
     head_ms = head_objects.live_update(rec, face, solve.vertices)  # None: no head
     if head_ms is not None:
         head_objects.TIMINGS.append(head_ms)
@@ -112,9 +115,9 @@ def live_resolve(context=None, scene=None):
 def refresh_head_keys(ctx) -> bool:
     """The drag ended: the head's expression keys recomputed for its new shape (during the
     drag they kept the last deltas, basis + delta). ~10 ms, once per drag."""
-    if bpy.data.objects.get("FaceSketch Head") is None:
+    if bpy.data.objects.get(bh.HEAD_OBJECT) is None:
         return False
-    rec = _session.get().loaded(ops.model_dir(ctx))
+    rec = _session.get().loaded(preferences.model_dir(ctx))
     if rec is None:
         return False
     try:
@@ -188,7 +191,7 @@ def on_reset(*_args):
     sess.tracker.reset()
     sess.throttle.pending = False
     try:
-        ops.discard_texture_job()  # it was for landmarks that undo or the load replaced
+        faces.discard_texture_job()  # it was for landmarks that undo or the load replaced
     except Exception:  # noqa: BLE001
         pass
     # the images are the undone (or loaded) ones now: the cached texture no longer says what
@@ -201,9 +204,9 @@ def on_reset(*_args):
         pass
     try:
         scene = bpy.context.scene
-        empties = ops.landmark_empties(scene, required=False)
+        empties = sc.landmark_empties(scene, required=False)
         if empties is not None:
-            sess.tracker.remember(ops.empties_local(empties))
+            sess.tracker.remember(sc.empties_local(empties))
     except Exception:  # noqa: BLE001
         pass
 
@@ -217,9 +220,9 @@ def rearm_step():
                 bpy.data.objects.get(bl.FACE_OBJECT) is None:
             return None
         ctx = _Ctx(bpy.context, scene)
-        if not _session.get().is_loaded(ops.model_dir(ctx)):
-            with ops._Progress(ctx, "loading the model for live update") as progress:
-                ops.reconstructor(ctx, progress)
+        if _session.get().loaded(preferences.model_dir(ctx)) is None:
+            with Progress(ctx, "loading the model for live update") as progress:
+                sc.reconstructor(ctx, progress)
     except Exception as exc:  # noqa: BLE001 - a timer must never raise
         print(f"FaceSketch: live update after loading: {exc}")
     return None
@@ -274,6 +277,6 @@ def unregister():
         if bpy.app.timers.is_registered(t):
             bpy.app.timers.unregister(t)
     try:
-        ops.discard_texture_job()
+        faces.discard_texture_job()
     except Exception:  # noqa: BLE001
         pass

@@ -21,10 +21,13 @@ from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
 from facesketch.core import session as _session
 
-from . import operators as ops
+from . import blender_data as bd
+from .errors import FaceSketchError
 
 #: The deltas the keys were last written with: {"mesh": name, "names": [...], "deltas": [E, 3V]}
 _KEYS: dict = {}
+#: The same per part object: name -> {"mesh": name, "names": [...], "deltas": [E, 3V]}
+_PART_KEYS: dict = {}
 #: part object name -> (kind, proxy, texture): what HeadModel.part needs to fit it again
 _PARTS: dict = {}
 #: Milliseconds each live re-solve spent on the head (HeadModel.solve, parts, keys, foreach_set).
@@ -36,6 +39,7 @@ LAST: dict = {}
 def forget() -> None:
     """Drop the cached deltas and part sources (undo, redo, file load: read them again)."""
     _KEYS.clear()
+    _PART_KEYS.clear()
     _PARTS.clear()
 
 
@@ -49,7 +53,7 @@ def head_core(rec):
         hm = _head.head_model(rec)
         tab = _head.expression_table(rec)
     except (OSError, ValueError) as exc:  # BundleError / HeadAssetsMissing are ValueErrors
-        raise ops.FaceSketchError(f"the head output needs the model's head assets: {exc} "
+        raise FaceSketchError(f"the head output needs the model's head assets: {exc} "
                                   "(Output: Face still works)") from None
     return _head, hm, tab
 
@@ -79,7 +83,7 @@ def mesh_object(scene, name, arrays):
         remove_object(obj)
         obj = None
     if obj is None:
-        obj = bpy.data.objects.new(name, ops.mesh_from_arrays(name, arrays))
+        obj = bpy.data.objects.new(name, bd.mesh_from_arrays(name, arrays))
     else:
         set_co(obj.data, co)
     if obj.name not in scene.collection.objects:
@@ -87,18 +91,8 @@ def mesh_object(scene, name, arrays):
     return obj
 
 
-def set_positions(mesh, co) -> None:
-    """Write the vertex positions: through the ``position`` attribute (Blender 3.5+), ~100x
-    faster than ``vertices.foreach_set("co")`` (0.005 ms vs 0.3-0.5 ms for 4,000 vertices)."""
-    attr = mesh.attributes.get("position")
-    if attr is not None and attr.data_type == 'FLOAT_VECTOR' and attr.domain == 'POINT':
-        attr.data.foreach_set("vector", co)
-    else:
-        mesh.vertices.foreach_set("co", co)
-
-
 def set_co(mesh, co) -> None:
-    set_positions(mesh, co)
+    bd.set_positions(mesh, co)
     keys = mesh.shape_keys
     if keys is not None and keys.reference_key is not None:
         key_points(keys.reference_key).foreach_set("co", co)
@@ -116,49 +110,36 @@ def file_image(name, path):
     try:
         im = bpy.data.images.load(str(path), check_existing=False)
     except RuntimeError as exc:
-        raise ops.FaceSketchError(f"{path}: cannot be read as an image ({exc})") from None
+        raise FaceSketchError(f"{path}: cannot be read as an image ({exc})") from None
     im.name = name
     im.pack()
     return im
 
 
-def brow_image(name, part):
-    """The eyebrow card as head.brow_texture makes it (alpha x BROW_ALPHA_GAIN, the tint as
-    colour; the material takes its colour from the tint) as a packed image ``name``."""
+def part_image(name, part):
+    """The part's texture as the CLI writes it (head.part_texture: the eyebrow card with its
+    alpha boosted and the tint as colour, a corrected iris; else the bundle's PNG) as a packed
+    image ``name``, and its pixels (H x W x 4 float32, for visible_faces and card_tint)."""
     from facesketch.core import head as _head
+    from facesketch.core import images as _images
     from facesketch.core import png as _png
 
-    data = _png.encode_png(_head.brow_texture(part.texture, part.tint))
+    rgba = _head.part_texture(part)
+    if rgba is None:
+        return file_image(name, part.texture), np.asarray(_images.read_image(part.texture))
     with tempfile.TemporaryDirectory(prefix="facesketch-") as tmp:
         path = Path(tmp) / Path(str(part.texture)).name
-        path.write_bytes(data)
+        path.write_bytes(_png.encode_png(rgba))
         im = file_image(name, path)
-    return im
-
-
-def set_material(obj, mat) -> None:
-    if not obj.data.materials:
-        obj.data.materials.append(mat)
-    elif obj.data.materials[0] != mat:
-        obj.data.materials[0] = mat
+    return im, rgba
 
 
 def part_material(name, image, kind, alpha, tint):
-    """A Principled BSDF with the part's image; alpha cards (brows, lashes, the eyes' cornea)
-    take the image's alpha and render dithered (hashed); the brows' colour is their tint."""
-    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    nt = ops.node_tree(mat, enable=True)
-    bsdf = next((n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'), None)
-    if bsdf is None:
-        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
-        out = next((n for n in nt.nodes if n.type == 'OUTPUT_MATERIAL'), None) or \
-            nt.nodes.new("ShaderNodeOutputMaterial")
-        nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    tex = nt.nodes.get("FaceSketch Texture") or nt.nodes.new("ShaderNodeTexImage")
-    tex.name = tex.label = "FaceSketch Texture"
-    tex.location = (bsdf.location.x - 320, bsdf.location.y)
-    tex.image = image
-    base = ops.bsdf_input(bsdf, "Base Color")
+    """A Principled BSDF with the part's one image (glTF-clean); alpha cards (brows, lashes:
+    blender_head.ALPHA_CARDS) take only the image's alpha, render dithered (hashed) and have
+    their tint as colour; the other parts are opaque, coloured by the image."""
+    mat, nt, bsdf, tex = bd.image_material(name, image)
+    base = bd.bsdf_input(bsdf, "Base Color")
     for link in list(nt.links):
         if link.to_socket == base or link.to_socket == bsdf.inputs["Alpha"]:
             nt.links.remove(link)
@@ -168,16 +149,17 @@ def part_material(name, image, kind, alpha, tint):
         base.default_value = bh.srgb_to_linear(tint) + (1.0,)
     if alpha:
         nt.links.new(tex.outputs["Alpha"], bsdf.inputs["Alpha"])
-        if hasattr(mat, "surface_render_method"):   # Blender 4.2+ (EEVEE Next)
-            mat.surface_render_method = 'DITHERED'
-        if hasattr(mat, "blend_method"):
-            try:
-                mat.blend_method = 'HASHED'
-            except TypeError:
-                pass
+    bsdf.inputs["Alpha"].default_value = 1.0
+    if hasattr(mat, "surface_render_method"):   # Blender 4.2+ (EEVEE Next): opaque at alpha 1
+        mat.surface_render_method = 'DITHERED'
+    elif hasattr(mat, "blend_method"):
+        try:
+            mat.blend_method = 'HASHED' if alpha else 'OPAQUE'
+        except TypeError:
+            pass
     for sname, value in bh.PART_SHADING.get(kind, {}).items():
         try:
-            ops.bsdf_input(bsdf, sname).default_value = value
+            bd.bsdf_input(bsdf, sname).default_value = value
         except KeyError:
             pass
     mat.use_backface_culling = False
@@ -191,8 +173,9 @@ def key_points(kb):
     return kb.points if hasattr(kb, "points") else kb.data
 
 
-def write_keys(obj, names, deltas_b, basis_co) -> None:
-    """One shape key per expression (Basis first), each key = basis + delta."""
+def write_keys(obj, names, deltas_b, basis_co, cache=None) -> None:
+    """One shape key per expression (Basis first), each key = basis + delta; ``cache``: the
+    dict the deltas are kept in (the head's ``_KEYS`` when None)."""
     mesh = obj.data
     keys = mesh.shape_keys
     have = [k.name for k in keys.key_blocks] if keys is not None else []
@@ -209,20 +192,47 @@ def write_keys(obj, names, deltas_b, basis_co) -> None:
     coords = bh.key_coordinates(basis_co, deltas_b)
     for k in range(len(names)):
         key_points(blocks[k + 1]).foreach_set("co", coords[k])
-    _KEYS.update(mesh=mesh.name, names=list(names), deltas=deltas_b, stale=False)
+    (_KEYS if cache is None else cache).update(mesh=mesh.name, names=list(names),
+                                               deltas=deltas_b, stale=False)
     mesh.update()
 
 
-def cached_deltas(obj):
-    """The deltas the head's keys were written with (read back from the keys after a reload)."""
+def drive_keys(part_obj, head_obj) -> None:
+    """Each of the part's expression keys driven by the head's key of the same name (an
+    AVERAGE driver of one SINGLE_PROP variable: no Python expression, so it runs without
+    auto-run scripts), so one slider on the head moves the head and all its parts."""
+    head_key = head_obj.data.shape_keys
+    keys = part_obj.data.shape_keys
+    if head_key is None or keys is None:
+        return
+    have = {fc.data_path: fc for fc in (keys.animation_data.drivers
+                                        if keys.animation_data else [])}
+    for kb in keys.key_blocks[1:]:
+        path = f'key_blocks["{kb.name}"].value'
+        fc = have.get(path) or kb.driver_add("value")
+        drv = fc.driver
+        drv.type = 'AVERAGE'
+        var = drv.variables[0] if len(drv.variables) else drv.variables.new()
+        var.name = "head"
+        var.type = 'SINGLE_PROP'
+        t = var.targets[0]
+        t.id_type = 'KEY'
+        t.id = head_key
+        t.data_path = path
+
+
+def cached_deltas(obj, cache=None):
+    """The deltas the keys were written with (read back from the keys after a reload);
+    ``cache`` as for write_keys."""
+    cache = _KEYS if cache is None else cache
     mesh = obj.data
     keys = mesh.shape_keys
     if keys is None or len(keys.key_blocks) < 2:
         return None, None
     names = [k.name for k in keys.key_blocks[1:]]
-    if _KEYS.get("mesh") == mesh.name and _KEYS.get("names") == names and \
-            _KEYS["deltas"].shape[1] == 3 * len(mesh.vertices):
-        return names, _KEYS["deltas"]
+    if cache.get("mesh") == mesh.name and cache.get("names") == names and \
+            cache["deltas"].shape[1] == 3 * len(mesh.vertices):
+        return names, cache["deltas"]
     n = 3 * len(mesh.vertices)
     basis = np.empty(n, np.float32)
     key_points(keys.key_blocks[0]).foreach_get("co", basis)
@@ -230,7 +240,7 @@ def cached_deltas(obj):
     for k, kb in enumerate(keys.key_blocks[1:]):
         key_points(kb).foreach_get("co", d[k])
     d -= basis[None, :]
-    _KEYS.update(mesh=mesh.name, names=names, deltas=d, stale=False)
+    cache.update(mesh=mesh.name, names=names, deltas=d, stale=False)
     return names, d
 
 
@@ -250,48 +260,137 @@ def build(context, rec, face_obj, texture_key=None):
                                                                     sess.face_texture_key),
                                  skin_rgb=tone)
     except (OSError, ValueError) as exc:
-        raise ops.FaceSketchError(f"the head: {exc}") from None
-    head = out.head
-    arrays = bh.head_arrays(head)
-    obj = mesh_object(scene, bh.HEAD_OBJECT, arrays)
-    if out.texture is not None:
-        image = ops.image_from_array(bh.HEAD_OBJECT + " Texture", out.texture)
-        set_material(obj, ops.textured_material(bh.HEAD_OBJECT, image))   # the face's skin
-    write_keys(obj, out.expression_names, bh.blender_deltas(out.expression_deltas), arrays[0])
-    obj.matrix_world = face_obj.matrix_world.copy()
-    obj["facesketch_hm08_vertices"] = len(head.hm08_vertices)
+        raise FaceSketchError(f"the head: {exc}") from None
+    obj = head_objects_of(scene, out, face_obj, bh.HEAD_OBJECT, bh.PART_OBJECTS, _KEYS,
+                          _PART_KEYS, _PARTS)
     obj["facesketch_iris"] = iris
     obj["facesketch_eyebrows"] = brows
+    # the face is the head's face region: hidden, so the two do not z-fight (it still updates);
+    # a head Output: Face hid is shown again
+    _set_hidden(face_obj, True)
+    for o in head_objects():
+        if o.get(HIDDEN_FOR_FACE):
+            del o[HIDDEN_FOR_FACE]
+            _set_hidden(o, False)
+    return obj, out
+
+
+def head_objects_of(scene, out, face_obj, head_name, part_names, keys, part_keys, sources):
+    """A make_head output as Blender objects: the head ``head_name`` (placed like
+    ``face_obj``, its texture, one shape key per expression) and its parts as children
+    (``part_names``: kind -> object name), their keys driven by the head's. ``keys`` /
+    ``part_keys``: the dicts the written deltas are cached in; ``sources``: where the parts'
+    proxy rules are noted for live update (None: not followed live)."""
+    head = out.head
+    arrays = bh.head_arrays(head)
+    obj = mesh_object(scene, head_name, arrays)
+    if out.texture is not None:
+        image = bd.image_from_array(bl.texture_image_name(head_name), out.texture)
+        bd.set_material(obj, bd.textured_material(head_name, image))   # the face's skin
+    write_keys(obj, out.expression_names, bh.blender_deltas(out.expression_deltas), arrays[0],
+               keys)
+    obj.matrix_world = face_obj.matrix_world.copy()
+    obj["facesketch_hm08_vertices"] = len(head.hm08_vertices)
     for kind, part in out.parts.items():
-        name = bh.PART_OBJECTS[kind]
-        pobj = mesh_object(scene, name, bh.part_arrays(part))
-        if kind == "eyebrows":  # the card with its alpha boosted, as the CLI writes it
-            image = brow_image(name + " Texture", part)
-        else:
-            image = file_image(name + " Texture", part.texture)
-        set_material(pobj, part_material(name, image, kind, part.alpha, part.tint))
+        name = part_names[kind]
+        image, rgba = part_image(bl.texture_image_name(name), part)
+        card = kind in bh.ALPHA_CARDS
+        # opaque parts: faces transparent all over (the eyes' cornea shell) left out
+        pobj = mesh_object(scene, name, bh.part_arrays(
+            part, None if card else bh.visible_faces(part, rgba)))
+        tint = part.tint if part.tint is not None else (bh.card_tint(rgba) if card else None)
+        bd.set_material(pobj, part_material(name, image, kind, card, tint))
         pobj.parent = obj
         pobj.matrix_parent_inverse = Matrix.Identity(4)
         pobj.matrix_basis = Matrix.Identity(4)
         pobj["fs_proxy"], pobj["fs_texture"] = bh.part_source(part)
         pobj["fs_part"] = kind
-        _PARTS[name] = (kind,) + bh.part_source(part)
-    # the face is the head's face region: hidden, so the two do not z-fight (it still updates)
-    face_obj.hide_render = True
-    try:
-        face_obj.hide_set(True)
-    except RuntimeError:
-        pass
-    return obj, out
+        if sources is not None:
+            sources[name] = (kind,) + bh.part_source(part)
+        if out.part_deltas is not None:  # the same keys, driven by the head's
+            write_keys(pobj, out.expression_names, bh.blender_deltas(out.part_deltas[kind]),
+                       bh.blender_co(part.vertices), part_keys.setdefault(name, {}))
+            drive_keys(pobj, obj)
+    return obj
 
 
-def show_face(face_obj) -> None:
-    """Output: Face again: the face is shown (build hid it under the head)."""
-    face_obj.hide_render = False
+def build_cartoon_head(context, rec, cartoon_obj, texture, weight):
+    """Make Cartoon with Output: Head: the cartoon face (``cartoon_obj``, FaceSketch Cartoon,
+    its vertices read back in mm) stitched into a head as make_head does for ``--output head
+    --cartoon``: FaceSketch Cartoon Head with its parts (FaceSketch Cartoon Eyes, ...), its
+    texture the cartoon texture ``texture`` Poisson-blended into the skin with the cartoon's
+    colour across the head (Eq. 5's ``weight``: the skin's detail kept by 1 - weight), the same
+    57 keys. The cartoon face is hidden under it. Not followed by live update (Make Cartoon
+    again). Returns the head object."""
+    scene = context.scene
+    sess = _session.get()
+    head_mod, _hm, _tab = head_core(rec)
+    iris, brows = options(scene)
+    verts = bd.mesh_vertices_mm(cartoon_obj.data).astype(np.float64)
     try:
-        face_obj.hide_set(False)
-    except RuntimeError:
+        out = head_mod.make_head(rec, verts, iris, brows, face_texture=texture,
+                                 texture_subject=bh.texture_subject(sess.face_texture_key),
+                                 cartoon_weight=float(weight))
+    except (OSError, ValueError) as exc:
+        raise FaceSketchError(f"the cartoon head: {exc}") from None
+    obj = head_objects_of(scene, out, cartoon_obj, bh.CARTOON_HEAD_OBJECT,
+                          bh.CARTOON_PART_OBJECTS, {}, {}, None)
+    _set_hidden(cartoon_obj, True)
+    for o in [obj] + [bpy.data.objects.get(n) for n in bh.CARTOON_PART_OBJECTS.values()]:
+        if o is not None:
+            _set_hidden(o, False)
+    return obj
+
+
+#: Custom property of a head Output: Face has hidden (live update leaves it alone; the next
+#: head Reconstruct shows it again).
+HIDDEN_FOR_FACE = "fs_hidden_for_face"
+
+
+def _set_hidden(obj, hidden: bool) -> None:
+    obj.hide_render = hidden
+    try:
+        obj.hide_set(hidden)
+    except RuntimeError:  # not in the view layer
         pass
+
+
+def show_face(face_obj) -> list:
+    """Output: Face again: the face is shown (build hid it under the head) and the head and
+    its parts are hidden (viewport and render; kept, with any keyframes on their keys, for
+    Output: Head). Returns the names hidden."""
+    _set_hidden(face_obj, False)
+    hidden = []
+    for obj in head_objects():
+        if not obj.hide_render or obj.visible_get():
+            hidden.append(obj.name)
+        _set_hidden(obj, True)
+        obj[HIDDEN_FOR_FACE] = True
+    return hidden
+
+
+def follow_keys(obj, co, used=None, cache=None):
+    """A live re-solve's new basis ``co`` (flat, Blender frame) into the mesh and its Basis
+    key; the keys in use (value != 0; for a part: the head's ``used``, its drivers copy the
+    head's values) follow at once as basis + the cached delta. The others do not change the
+    shape and are rewritten when the drag ends (refresh_keys): 57 keys cost ~1 ms a re-solve,
+    the budget is 3 ms for the whole head. Returns the indices of the keys in use."""
+    bd.set_positions(obj.data, co)
+    keys = obj.data.shape_keys
+    if keys is None or len(keys.key_blocks) < 2:
+        return used
+    names, deltas = cached_deltas(obj, cache)
+    blocks = keys.key_blocks
+    key_points(blocks[0]).foreach_set("co", co)
+    if used is None:
+        values = np.empty(len(blocks), np.float32)
+        blocks.foreach_get("value", values)
+        used = np.flatnonzero(values[1:])
+    for k in used:
+        if k < len(names):
+            key_points(blocks[int(k) + 1]).foreach_set("co", co + deltas[k])
+    (_KEYS if cache is None else cache)["stale"] = len(used) < len(names)
+    return used
 
 
 def live_update(rec, face_obj, vertices_mm):
@@ -299,7 +398,7 @@ def live_update(rec, face_obj, vertices_mm):
     the keys keep their deltas (basis + delta). Returns the time taken in ms, or None when
     there is no head."""
     obj = bpy.data.objects.get(bh.HEAD_OBJECT)
-    if obj is None or obj.type != 'MESH':
+    if obj is None or obj.type != 'MESH' or obj.get(HIDDEN_FOR_FACE):
         return None
     t0 = time.perf_counter()
     from facesketch.core import head as _head
@@ -310,20 +409,7 @@ def live_update(rec, face_obj, vertices_mm):
     if len(co) != 3 * len(obj.data.vertices):
         return None
     t1 = time.perf_counter()
-    names, deltas = cached_deltas(obj)
-    set_positions(obj.data, co)
-    if names is not None:
-        blocks = obj.data.shape_keys.key_blocks
-        key_points(blocks[0]).foreach_set("co", co)
-        # the keys in use now (value != 0) follow at once, as basis + delta; the others do not
-        # change the shape and are rewritten when the drag ends (refresh_keys): 57 keys cost
-        # ~1 ms a re-solve, the budget is 3 ms for the whole head
-        values = np.empty(len(blocks), np.float32)
-        blocks.foreach_get("value", values)
-        used = np.flatnonzero(values[1:])
-        for k in used:
-            key_points(blocks[int(k) + 1]).foreach_set("co", co + deltas[k])
-        _KEYS["stale"] = len(used) < len(names)
+    used = follow_keys(obj, co)
     obj.data.update_tag()  # the depsgraph re-evaluates it (mesh.update() costs ~0.3 ms more)
     obj.matrix_world = face_obj.matrix_world.copy()
     t2 = time.perf_counter()
@@ -344,7 +430,7 @@ def live_update(rec, face_obj, vertices_mm):
             child = children[name]
             pco = bh.blender_co(v)
             if len(pco) == 3 * len(child.data.vertices):
-                set_positions(child.data, pco)
+                follow_keys(child, pco, used, _PART_KEYS.setdefault(name, {}))
                 child.data.update_tag()
     t3 = time.perf_counter()
     LAST.update(solve=(t1 - t0) * 1e3, keys=(t2 - t1) * 1e3, parts=(t3 - t2) * 1e3)
@@ -370,16 +456,33 @@ def refresh_keys(rec, vertices_mm=None) -> bool:
     names = [k.name for k in obj.data.shape_keys.key_blocks[1:]]
     if names != list(tab.names) or 3 * hm.n_head != 3 * len(obj.data.vertices):
         return False
-    d = _expressions.for_face(tab, None, head.all_vertices)[:, :hm.n_head]
-    write_keys(obj, names, bh.blender_deltas(d), bh.blender_co(head.vertices))
+    all_d = _expressions.for_face(tab, None, head.all_vertices)
+    write_keys(obj, names, bh.blender_deltas(all_d[:, :hm.n_head]), bh.blender_co(head.vertices))
+    parts = {}
+    for name in bh.PART_OBJECTS.values():
+        child = bpy.data.objects.get(name)
+        src = _PARTS.get(name) or ((child.get("fs_part", ""), child["fs_proxy"], "")
+                                   if child is not None and "fs_proxy" in child else None)
+        if child is not None and child.type == 'MESH' and child.parent == obj and src and \
+                child.data.shape_keys is not None:
+            parts[name] = (child, src[1])
+    if parts:
+        pv = hm.parts_vertices(head, {n: p for n, (_c, p) in parts.items()})
+        pd = hm.parts_deltas(all_d, {n: p for n, (_c, p) in parts.items()})
+        for name, (child, _proxy) in parts.items():
+            pco = bh.blender_co(pv[name])
+            if len(pco) == 3 * len(child.data.vertices):
+                write_keys(child, names, bh.blender_deltas(pd[name]), pco,
+                           _PART_KEYS.setdefault(name, {}))
     return True
 
 
-def head_objects(scene=None):
-    """The head and its parts (those that exist), head first."""
-    obj = bpy.data.objects.get(bh.HEAD_OBJECT)
+def head_objects(scene=None, cartoon=False):
+    """The head and its parts (those that exist), head first; ``cartoon``: the cartoon head's
+    (FaceSketch Cartoon Head) instead."""
+    obj = bpy.data.objects.get(bh.CARTOON_HEAD_OBJECT if cartoon else bh.HEAD_OBJECT)
     out = [obj] if obj is not None and obj.type == 'MESH' else []
-    for name in bh.PART_OBJECTS.values():
+    for name in (bh.CARTOON_PART_OBJECTS if cartoon else bh.PART_OBJECTS).values():
         p = bpy.data.objects.get(name)
         if p is not None and p.type == 'MESH':
             out.append(p)

@@ -3,7 +3,11 @@ Export."""
 
 import bpy
 
+from . import export, preferences
 from facesketch.core import blender_logic as bl
+from facesketch.core import cartoon_keys
+from facesketch.core import options
+from facesketch.core.landmark_file import NUM_LANDMARKS
 from facesketch.core import session as _session
 
 
@@ -58,7 +62,8 @@ class FACESKETCH_PT_landmarks(_Panel, bpy.types.Panel):
         layout.prop(s, "landmark_size", slider=True)
         coll = bpy.data.collections.get(bl.LANDMARK_COLLECTION)
         n = len(coll.objects) if coll else 0
-        layout.label(text=f"{n} / 83 landmarks", icon='CHECKMARK' if n == 83 else 'INFO')
+        layout.label(text=f"{n} / {NUM_LANDMARKS} landmarks",
+                     icon='CHECKMARK' if n == NUM_LANDMARKS else 'INFO')
         if s.landmark_source:
             layout.label(text=bpy.path.basename(s.landmark_source), icon='FILE')
         if s.detection_confidence >= 0:
@@ -82,7 +87,7 @@ class FACESKETCH_PT_descriptors(_Panel, bpy.types.Panel):
         col.label(text="Ethnicity:")
         col.prop(s, "ethnicity", text="")
         layout.label(text=f"Skin tone: {s.skin_tone}")
-        if len(s.skin_swatches) == 10:
+        if len(s.skin_swatches) == options.SKIN_TONES:
             grid = layout.grid_flow(row_major=True, columns=5, even_columns=True, align=True)
             for i, sw in enumerate(s.skin_swatches):
                 cell = grid.column(align=True)
@@ -108,6 +113,8 @@ class FACESKETCH_PT_reconstruct(_Panel, bpy.types.Panel):
         col.prop(s, "method", text="")
         col.label(text="Sketch drawn as:")
         col.prop(s, "projection", text="")
+        col.label(text="Eye distance (mm):")
+        col.prop(s, "known_ipd_mm", text="")
         col = layout.column(align=True)
         col.label(text="Output:")
         col.row(align=True).prop(s, "output", expand=True)
@@ -142,11 +149,43 @@ class FACESKETCH_PT_cartoon(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("facesketch.import_cs_face", text="Import OBJ", icon='FILE_FOLDER')
         row.operator("facesketch.new_cs_face", text="New", icon='ADD')
-        layout.prop(s, "cartoon_object")
+        row = layout.row(align=True)  # any mesh (issue 17): the selected object, wrapped
+        row.operator("facesketch.place_cs_face_landmarks", text="Landmarks", icon='EMPTY_DATA')
+        row.operator("facesketch.make_cs_face_from_selected", text="From Selected",
+                     icon='MESH_DATA')
+        layout.prop(s, "cartoon_use_styles")
+        if s.cartoon_use_styles:
+            row = layout.row()
+            row.template_list("FACESKETCH_UL_cartoon_styles", "", s, "cartoon_styles", s,
+                              "cartoon_styles_index", rows=4)
+            row.operator("facesketch.refresh_cartoon_styles", text="", icon='FILE_REFRESH')
+            total = sum(st.weight for st in s.cartoon_styles)
+            over = total > 1.0 + options.WEIGHT_SUM_TOLERANCE  # float32 weights: 0.6 + 0.4 is 1
+            layout.label(text=f"weights sum to {total:.2f}" + (" (at most 1!)" if over else ""),
+                         icon='ERROR' if over else 'INFO')
+        else:
+            layout.prop(s, "cartoon_object")
         layout.prop(s, "cartoon_mode")
-        layout.prop(s, "cartoon_weight", slider=True)
+        if not s.cartoon_use_styles:
+            layout.prop(s, "cartoon_weight", slider=True)
         layout.prop(s, "cartoon_color", expand=True)
+        layout.prop(s, "cartoon_as_shape_key")
         layout.operator("facesketch.make_cartoon", icon='MONKEY')
+        toon = bpy.data.objects.get(bl.CARTOON_OBJECT)
+        keys = toon.data.shape_keys if toon is not None and toon.type == 'MESH' else None
+        if keys is not None and cartoon_keys.KEY_NAME in keys.key_blocks:
+            layout.prop(keys.key_blocks[cartoon_keys.KEY_NAME], "value", text="Cartoon slider",
+                        slider=True)
+
+
+class FACESKETCH_UL_cartoon_styles(bpy.types.UIList):
+    """The style library: one row per CS-face with its weight."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname,
+                  index=0):
+        row = layout.row(align=True)
+        row.label(text=item.name, icon='MONKEY')
+        row.prop(item, "weight", text="", slider=True)
 
 
 class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
@@ -154,23 +193,19 @@ class FACESKETCH_PT_export(_Panel, bpy.types.Panel):
     bl_order = 5
 
     def draw(self, context):
-        from . import operators
-
         col = self.layout.column(align=True)
         col.label(text="The face (or head) and cartoon:")
         for fmt, text in (("GLTF", "glTF 2.0 (.glb)"), ("FBX", "FBX (.fbx)"),
                           ("OBJ", "Wavefront (.obj)")):
-            if operators.exporter_available(fmt):  # glTF and FBX are add-ons one can disable
+            if export.exporter_available(fmt):  # glTF and FBX are add-ons one can disable
                 col.operator("facesketch.export_face", text=text, icon='EXPORT').format = fmt
 
 
 def panel_live_status(context):
     """The Reconstruct panel's live-update lines: [(text, icon)]."""
-    from . import operators
-
     s = context.scene.facesketch
     try:
-        loaded = _session.get().loaded(operators.model_dir(context)) is not None  # one stat
+        loaded = _session.get().loaded(preferences.model_dir(context)) is not None  # one stat
     except ValueError:  # a model path that cannot be resolved: not loaded
         loaded = False
     st = bl.live_status(bool(s.live_update), bpy.data.objects.get(bl.FACE_OBJECT) is not None,
@@ -183,17 +218,9 @@ def panel_live_status(context):
     return out
 
 
-def _operator_exists(idname):
-    module, name = idname.split(".")
-    try:
-        getattr(getattr(bpy.ops, module), name).get_rna_type()
-    except (AttributeError, KeyError):
-        return False
-    return True
-
-
 CLASSES = (FACESKETCH_PT_sketch, FACESKETCH_PT_landmarks, FACESKETCH_PT_descriptors,
-           FACESKETCH_PT_reconstruct, FACESKETCH_PT_cartoon, FACESKETCH_PT_export)
+           FACESKETCH_PT_reconstruct, FACESKETCH_UL_cartoon_styles, FACESKETCH_PT_cartoon,
+           FACESKETCH_PT_export)
 
 
 register, unregister = bpy.utils.register_classes_factory(CLASSES)

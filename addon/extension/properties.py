@@ -4,69 +4,58 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
-from facesketch.core import blender_head as bh
-from facesketch.core import blender_logic as bl
-
-_LABELS = {"meshik": ("MeshIK", "The best fit: bends a learned face shape to every landmark"),
-           "rbf": ("RBF", "Simpler: smoothly warps the average face to the landmarks"),
-           "linear": ("Linear", "Simpler: the closest blend of the learned face shapes"),
-           "mean": ("Mean face", "The average face, only moved and scaled onto the sketch"),
-           "surface-only": ("Surface only", "The cartoon face's own shape, fitted to your "
-                                            "landmarks"),
-           "blend": ("Blend", "A mix of the human face and the cartoon face, set by Weight"),
-           "rgb": ("RGB", "Copy the sketch face's skin detail in full colour"),
-           "hsv": ("HSV", "Copy only brightness and saturation: keeps the cartoon's own colours"),
-           "file": ("Automatic", "The camera saved with loaded landmarks, else perspective"),
-           "perspective": ("Perspective", "The sketch was drawn as a camera sees (foreshortened)"),
-           "parallel": ("Parallel", "The sketch was drawn flat, without foreshortening"),
-           "female": ("Female", "Use the female faces of the model"),
-           "male": ("Male", "Use the male faces of the model"),
-           "european": ("European", "Use the faces of European descent"),
-           "asian": ("Asian", "Use the faces of Asian descent"),
-           "african": ("African", "Use the faces of African descent")}
-
-
-def _items(words):
-    return [(bl.enum_id(w), *(_LABELS.get(w, (w.capitalize(), w.capitalize())))) for w in words]
+from . import faces, handlers
+from . import scene as sc
+from facesketch.core import options
+from facesketch.core import session
 
 
 _BUNDLED_ITEMS = []  # kept referenced: Blender needs the strings to outlive the callback
 
 
 def _bundled_items(self, context):
-    from facesketch.core import session
+    """The bundled CS-faces and those in the designer's folders (Preferences)."""
+    from . import cartoon_styles
 
-    _BUNDLED_ITEMS[:] = [(name, name.capitalize(), str(path))
-                         for name, path in session.Session.bundled_cs_faces()] \
+    try:
+        lib = cartoon_styles.cached_library(context)  # no file read on a redraw
+    except Exception:  # noqa: BLE001 - an enum callback must never raise
+        lib = [(name, name.capitalize(), path)
+               for name, path in session.Session.bundled_cs_faces()]
+    _BUNDLED_ITEMS[:] = [(ident, label, str(path)) for ident, label, path in lib] \
         or [("NONE", "(none bundled)", "")]
     return _BUNDLED_ITEMS
 
 
+def _use_styles_changed(self, context):
+    if self.cartoon_use_styles:
+        from . import cartoon_styles
+
+        try:  # an update callback cannot report: the console says why a folder is missing
+            problems = cartoon_styles.refresh(context.scene, context)
+        except Exception as exc:  # noqa: BLE001 - never let an exception escape into Blender
+            problems = [f"the cartoon styles could not be listed: {exc}"]
+        for p in problems:
+            print(f"FaceSketch: {p} (Cartoon > Blend styles)")
+
+
 def _is_cartoon_face(self, obj):
     """Only meshes on FaceSketch's face topology can be picked as the cartoon face."""
-    from . import operators
-
     try:
-        return obj is not None and operators.cartoon_face_problem(obj) is None
+        return obj is not None and faces.cartoon_face_problem(obj) is None
     except Exception:  # noqa: BLE001 - a poll must never raise
         return False
 
 
 def _landmark_size_changed(self, context):
-    from . import operators
-
-    operators.apply_landmark_size(context.scene)
+    sc.apply_landmark_size(context.scene)
 
 
 def _overlay_changed(self, context):
-    from . import operators
-
-    operators.apply_overlay(context)
+    sc.apply_overlay(context)
 
 
 def _live_update_changed(self, context):
-    from . import handlers
-
     if self.live_update:
         handlers.live_request(context.scene)
 
@@ -84,14 +73,36 @@ class FaceSketchSwatch(bpy.types.PropertyGroup):
                                            "it to use it")
 
 
+class FaceSketchCartoonStyle(bpy.types.PropertyGroup):
+    """One style of the library (a bundled or a designer's CS-face) and its blend weight."""
+    # name: the label shown (PropertyGroup's own name property)
+    path: StringProperty(name="CS-face", subtype='FILE_PATH', options={'HIDDEN'})
+    weight: FloatProperty(name="Weight", min=0.0, max=1.0, default=0.0, subtype='FACTOR',
+                          description="How much of this style Make Cartoon blends in (the "
+                                      "weights of all styles sum to at most 1)")
+
+
 class FaceSketchSettings(bpy.types.PropertyGroup):
-    gender: EnumProperty(name="Gender", items=_items(bl.GENDERS), default="FEMALE")
-    ethnicity: EnumProperty(name="Ethnicity", items=_items(bl.ETHNICITIES), default="EUROPEAN")
-    skin_tone: IntProperty(name="Skin tone", min=0, max=9, default=0,
-                           description="Base skin colour, one of the model's 10 tones "
-                                       "(0 light .. 9 dark)")
-    method: EnumProperty(name="Method", items=_items(bl.METHODS), default="MESHIK")
-    projection: EnumProperty(name="Projection", items=_items(bl.PROJECTIONS), default="FILE")
+    gender: EnumProperty(name="Gender", items=options.GENDER.enum_items(),
+                         default=options.GENDER.enum_default())
+    ethnicity: EnumProperty(name="Ethnicity", items=options.ETHNICITY.enum_items(),
+                            default=options.ETHNICITY.enum_default())
+    skin_tone: IntProperty(name="Skin tone", min=options.SKIN_TONE.limits[0],
+                           max=options.SKIN_TONE.limits[1], default=options.SKIN_TONE.default,
+                           description=f"Base skin colour, one of the model's "
+                                       f"{options.SKIN_TONES} tones (0 light .. "
+                                       f"{options.SKIN_TONES - 1} dark)")
+    method: EnumProperty(name="Method", items=options.METHOD.enum_items(),
+                         default=options.METHOD.enum_default())
+    projection: EnumProperty(name="Projection",
+                             items=options.PROJECTION.enum_items((options.PROJECTION_FROM_FILE,)),
+                             default=options.PROJECTION_FROM_FILE.enum_id)
+    known_ipd_mm: FloatProperty(
+        name="Known size (IPD)", default=0.0, min=0.0, max=options.IPD_MM.limits[1],
+        description=f"The face's interpupillary distance in mm if you know it "
+                    f"({options.IPD_MM.limits[0]:g}..{options.IPD_MM.limits[1]:g}); it fixes the "
+                    f"size, which one drawing cannot show (distance between the pupils). 0: unknown, the "
+                    f"model's size prior")
     mirror: BoolProperty(name="Mirror", default=True,
                          description="Moving a landmark moves its left/right partner")
     live_update: BoolProperty(name="Live update", default=False, update=_live_update_changed,
@@ -115,15 +126,13 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
                                   update=_overlay_changed, subtype='FACTOR',
                                   description="How opaque the sketch image is drawn")
     output: EnumProperty(
-        name="Output", default="FACE",
-        items=[("FACE", "Face", "The face only (FaceSketch Face)"),
-               ("HEAD", "Head", "A full head and neck around the face, with eyes, eyebrows, "
-                                "eyelashes, teeth, tongue and expression shape keys "
-                                "(FaceSketch Head)")],
+        name="Output", default=options.OUTPUT.enum_default(), items=options.OUTPUT.enum_items(),
         description="What Reconstruct builds: the face, or a whole head with expressions")
-    iris: EnumProperty(name="Iris", items=bh.iris_items(), default="BROWN",
+    iris: EnumProperty(name="Iris", items=options.IRIS.enum_items(),
+                       default=options.IRIS.enum_default(),
                        description="The colour of the head's eyes")
-    eyebrows: EnumProperty(name="Eyebrows", items=bh.eyebrow_items(), default="001",
+    eyebrows: EnumProperty(name="Eyebrows", items=options.EYEBROWS.enum_items(),
+                           default=options.EYEBROWS.enum_default(),
                            description="The head's eyebrow style (MakeHuman 001, 006 or 010), "
                                        "coloured from the skin tone")
     cartoon_object: PointerProperty(name="Cartoon face", type=bpy.types.Object,
@@ -131,12 +140,28 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
                                     description="The cartoon face to use: a mesh made from "
                                                 "FaceSketch's face (Import or New), with a "
                                                 "texture")
-    cartoon_mode: EnumProperty(name="Mode", items=_items(bl.CARTOON_MODES), default="BLEND")
-    cartoon_weight: FloatProperty(name="Weight", min=0.0, max=1.0, default=0.5,
+    cartoon_mode: EnumProperty(name="Mode", items=options.CARTOON_MODE.enum_items(),
+                               default=options.CARTOON_MODE.enum_default())
+    cartoon_weight: FloatProperty(name="Weight", min=options.CARTOON_WEIGHT.limits[0],
+                                  max=options.CARTOON_WEIGHT.limits[1],
+                                  default=options.CARTOON_WEIGHT.default,
                                   description="0 = the human face .. 1 = the cartoon face")
-    cartoon_color: EnumProperty(name="Colour", items=_items(bl.CARTOON_COLORS), default="HSV")
+    cartoon_color: EnumProperty(name="Colour", items=options.CARTOON_COLOR.enum_items(),
+                                default=options.CARTOON_COLOR.enum_default())
     bundled_cs_face: EnumProperty(name="Bundled cartoon face", items=_bundled_items,
-                                  description="A cartoon face that comes with FaceSketch")
+                                  description="A cartoon face that comes with FaceSketch, or "
+                                              "one from your folders (Preferences)")
+    cartoon_as_shape_key: BoolProperty(
+        name="As slider", default=False,
+        description="Make Cartoon builds FaceSketch Cartoon on the human face with a shape key "
+                    "'Cartoon' whose value (0..1) is the blend weight, the texture following: "
+                    "keyframe it to animate; glTF export carries it as a morph target")
+    cartoon_use_styles: BoolProperty(
+        name="Blend styles", default=False, update=_use_styles_changed,
+        description="Blend several cartoon styles, one weight each (summing to at most 1), "
+                    "instead of the one Cartoon face")
+    cartoon_styles: CollectionProperty(type=FaceSketchCartoonStyle)
+    cartoon_styles_index: IntProperty(default=0, options={'HIDDEN'})
     # state
     sketch_object: PointerProperty(name="Sketch", type=bpy.types.Object)
     camera_json: StringProperty(name="Camera", default="",
@@ -149,7 +174,7 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
     initialised: BoolProperty(default=False)
 
 
-_CLASSES = (FaceSketchSwatch, FaceSketchSettings)
+_CLASSES = (FaceSketchSwatch, FaceSketchCartoonStyle, FaceSketchSettings)
 
 
 def register():

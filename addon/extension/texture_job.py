@@ -20,8 +20,9 @@ Without timers (background mode, bpy as a module) the job is waited for and appl
 
 import bpy
 
-from . import feedback
-from . import operators as ops
+from . import faces, feedback, preferences
+from . import blender_data as bd
+from . import scene as sc
 from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
 from facesketch.core import native as _native
@@ -36,9 +37,9 @@ POLL_INTERVAL = 0.03
 #: Progress and status text once a job has run this long (a cartoon job shows them at once).
 FEEDBACK_AFTER = 0.25
 
-FACE_IMAGE = bl.FACE_OBJECT + " Texture"
-CARTOON_IMAGE = bl.CARTOON_OBJECT + " Texture"
-HEAD_IMAGE = bh.HEAD_OBJECT + " Texture"
+FACE_IMAGE = bl.FACE_IMAGE
+CARTOON_IMAGE = bl.CARTOON_IMAGE
+HEAD_IMAGE = bl.texture_image_name(bh.HEAD_OBJECT)
 #: the object each rebuilt image belongs to
 IMAGE_OBJECT = {FACE_IMAGE: bl.FACE_OBJECT, CARTOON_IMAGE: bl.CARTOON_OBJECT,
                 HEAD_IMAGE: bh.HEAD_OBJECT}
@@ -61,8 +62,12 @@ def head_texturer(rec, size):
 
 def cartoon_follows(scene) -> bool:
     s = scene.facesketch
-    return (bool(s.cartoon_follows) and s.cartoon_object is not None
-            and bpy.data.objects.get(bl.CARTOON_OBJECT) is not None)
+    from . import cartoon_slider
+
+    cartoon = bpy.data.objects.get(bl.CARTOON_OBJECT)
+    # A slider cartoon (shape keys, driven texture mix) is rebuilt by Make Cartoon only.
+    return (bool(s.cartoon_follows) and s.cartoon_object is not None and cartoon is not None
+            and not s.cartoon_use_styles and not cartoon_slider.has_keys(cartoon))
 
 
 def start(ctx, scene, force=False):
@@ -70,15 +75,15 @@ def start(ctx, scene, force=False):
     is nothing to rebuild (the search picks the same faces and no cartoon follows). ``force``
     rebuilds the human texture even then. With ASYNC off the job is finished and applied."""
     sess = _session.get()
-    ops.discard_texture_job()
-    rec = sess.loaded(ops.model_dir(ctx))
+    faces.discard_texture_job()
+    rec = sess.loaded(preferences.model_dir(ctx))
     if rec is None or sess.last_solve is None or bpy.data.objects.get(bl.FACE_OBJECT) is None:
         return None
-    st = ops.settings_of(scene)
-    synth = rec.texture_synthesizer(ops.texture_size(ctx))
+    st = sc.settings_of(scene)
+    synth = rec.texture_synthesizer(preferences.texture_size(ctx))
     lm3 = sess.last_solve.landmarks3d.copy()
     gender, ethnicity, tone = st.gender, st.ethnicity, st.skin_tone
-    key = _session.texture_key(synth.size, synth.search(lm3, gender, ethnicity, tone))
+    key = _session.texture_key(synth.size, synth.search(lm3, gender, ethnicity, tone), tone)
     image = bpy.data.images.get(FACE_IMAGE)
     need_human = force or key != sess.face_texture_key or sess.face_texture is None or \
         image is None or tuple(image.size) != (synth.size, synth.size)
@@ -87,7 +92,7 @@ def start(ctx, scene, force=False):
         s = scene.facesketch
         # the surface follows now, from the face's solve of the same landmarks
         try:
-            _obj, cs, _human = ops.cartoon_surface(ctx, rec, sess.last_solve)
+            _obj, cs, _human = faces.cartoon_surface(ctx, rec, sess.last_solve)
             cartoon = (cs.texture, float(s.cartoon_weight), bl.cli_word(s.cartoon_color))
         except Exception as exc:  # noqa: BLE001 - the face's own texture is still rebuilt
             print(f"FaceSketch: the cartoon cannot follow the face: {exc}")
@@ -106,7 +111,8 @@ def start(ctx, scene, force=False):
             job.fraction = 0.25 if cartoon else 0.6
             out[FACE_IMAGE] = (human, bl.image_to_blender_pixels(human),
                                _png.encode_png(human, level=1, native=native),
-                               _session.texture_key(synth.size, report["regions"]))
+                               _session.texture_key(synth.size, report["regions"],
+                                                    report["skin_tone"]))
             job.fraction = 0.35 if cartoon else (0.7 if head else 0.95)
             if head is not None:
                 job.stage = "head texture"
@@ -190,19 +196,15 @@ def _steps(result) -> list:
             old = bpy.data.images.get(name)
             reuse = old is not None and tuple(old.size) == (w, h) and (
                 old.source == 'GENERATED' or (old.source == 'FILE' and old.packed_file is not None))
-            im = ops.image_from_pixels(name, w, h, flat, pack=False, in_place=True)
+            im = bd.image_from_pixels(name, w, h, flat, pack=False, in_place=True)
             if not reuse:  # made anew (another size): give it to the material
                 made["new"] = True
                 if name in (FACE_IMAGE, HEAD_IMAGE):
                     obj = bpy.data.objects.get(target)
                     if obj is not None and obj.type == 'MESH':
-                        mat = ops.textured_material(target, im)
-                        if not obj.data.materials:
-                            obj.data.materials.append(mat)
-                        elif obj.data.materials[0] != mat:
-                            obj.data.materials[0] = mat
+                        bd.set_material(obj, bd.textured_material(target, im))
                 else:
-                    ops.set_cartoon_texture(bpy.context.scene, None, im)
+                    faces.set_cartoon_texture(bpy.context.scene, None, im)
             if name == FACE_IMAGE:
                 sess.face_texture, sess.face_texture_key = img, key
             elif name == HEAD_IMAGE:
@@ -212,7 +214,7 @@ def _steps(result) -> list:
             im = bpy.data.images.get(name)
             # a generated image is packed by Blender once (its source becomes FILE); a packed one
             # takes the thread's PNG
-            ops.pack_image(name, None if made or im is None or im.source != 'FILE' else data)
+            bd.pack_image(name, None if made or im is None or im.source != 'FILE' else data)
 
         steps.append(put)
         packs.append(pack)
@@ -226,11 +228,11 @@ def set_brow_tint(tint) -> None:
     if tint is None or obj is None or obj.type != 'MESH' or not obj.data.materials:
         return
     mat = obj.data.materials[0]
-    nt = ops.node_tree(mat) if mat is not None else None
+    nt = bd.node_tree(mat) if mat is not None else None
     bsdf = next((n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'), None) if nt else None
     if bsdf is None:
         return
-    base = ops.bsdf_input(bsdf, "Base Color")
+    base = bd.bsdf_input(bsdf, "Base Color")
     if not base.is_linked:
         base.default_value = bh.srgb_to_linear(tint) + (1.0,)
 

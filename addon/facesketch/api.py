@@ -29,6 +29,7 @@ import numpy as np
 
 from .core import images as _images
 from .core import landmark_file as _lf
+from .core import options as _o
 from .core import pipeline as _pipeline
 from .core import reconstruct as _reconstruct
 
@@ -125,12 +126,15 @@ class FaceSketch:
         lf.detection = doc.get("detection")
         return lf
 
-    def reconstruct(self, landmarks, *, gender: str = "female", ethnicity: str = "european",
-                    skin_tone: int = 0, method: str = "meshik", projection: str | None = None,
-                    texture_size: int | None = 1024, cartoon=None, cartoon_mode: str = "blend",
-                    cartoon_weight: float = 0.5, cartoon_color: str = "hsv",
-                    image_size=None, output: str = "face", iris: str = "brown",
-                    eyebrows: str = "001") -> Face:
+    def reconstruct(self, landmarks, *, gender: str = _o.GENDER.default,
+                    ethnicity: str = _o.ETHNICITY.default, skin_tone: int = _o.SKIN_TONE.default,
+                    method: str = _o.METHOD.default, projection: str | None = None,
+                    texture_size: int | None = _o.TEXTURE_SIZE.default, cartoon=None,
+                    cartoon_mode: str = _o.CARTOON_MODE.default,
+                    cartoon_weight: float = _o.CARTOON_WEIGHT.default,
+                    cartoon_color: str = _o.CARTOON_COLOR.default, image_size=None,
+                    output: str = _o.OUTPUT.default, iris: str = _o.IRIS.default,
+                    eyebrows: str = _o.EYEBROWS.default) -> Face:
         """Reconstruct a face. ``texture_size=None``: no texture. ``cartoon``: a CS-face OBJ
         path (its texture beside it) to blend with (Eq. 5). ``output="head"``: also the full
         head (``face.head``: a HeadOutput with ``head.vertices`` in hm08 order, ``parts``,

@@ -13,9 +13,11 @@ from facesketch.core import landmarks83
 
 # ---- enums
 def test_enum_identifiers_are_cli_words():
-    assert [bl.enum_id(w) for w in bl.CARTOON_MODES] == ["SURFACE_ONLY", "BLEND"]
-    for words in (bl.GENDERS, bl.ETHNICITIES, bl.METHODS, bl.CARTOON_MODES, bl.CARTOON_COLORS):
-        for w in words:
+    from facesketch.core import options
+
+    assert [bl.enum_id(w) for w in options.CARTOON_MODE.words] == ["SURFACE_ONLY", "BLEND"]
+    for opt in options.OPTIONS.values():
+        for w in opt.words:
             assert bl.cli_word(bl.enum_id(w)) == w
     assert bl.enum_id("hsv") == "HSV" and bl.enum_id("meshik") == "MESHIK"
 
@@ -270,9 +272,10 @@ def test_session_caches_the_model(model_dir):
     s = session.get()
     assert s is session.get()
     rec = s.reconstructor(model_dir)
-    assert s.reconstructor(model_dir) is rec and s.is_loaded(model_dir)
+    assert s.reconstructor(model_dir) is rec and s.loaded(model_dir) is rec
     assert len(s.landmark_entries()) == 83
-    assert [n for n, _ in s.bundled_cs_faces()] == ["goblin", "toon"]
+    assert [n for n, _ in s.bundled_cs_faces()] == ["anime", "caricature", "chibi", "elf", "goblin",
+                                                    "toon"]
     lf = lfm.read(REPO / "data" / "example" / "sketch_landmarks.json")
     from facesketch.core.reconstruct import Settings
 

@@ -13,13 +13,13 @@ from facesketch.core import obj
 
 REPO = Path(__file__).resolve().parent.parent.parent
 CARTOON = REPO / "data" / "cartoon"
-NAMES = ("toon", "goblin")
+NAMES = ("toon", "goblin", "anime", "chibi", "caricature", "elf")
 FILES = ("face.obj", "face.mtl", "texture.png")
 
 
 @pytest.fixture(scope="module")
 def template(data_dir):
-    from facesketch.core import template as T
+    from facesketch.building import template as T
 
     return T.build_template(data_dir)
 
@@ -98,3 +98,15 @@ def test_regenerate_identical(tmp_path, data_dir, native):
         for f in FILES:
             assert (tmp_path / name / f).read_bytes() == (CARTOON / name / f).read_bytes(), \
                 f"{name}/{f} differs when regenerated"
+
+
+def test_every_style_is_distinct(native):
+    # The style library (issue 17): no two bundled CS-faces share a look or a shape.
+    import itertools
+
+    tex = {n: np.asarray(images.read_image(str(CARTOON / n / "texture.png")))[..., :3]
+           for n in NAMES}
+    shape = {n: _read(n)[0] for n in NAMES}
+    for a, b in itertools.combinations(NAMES, 2):
+        assert np.abs(tex[a] - tex[b]).mean() > 0.05, f"{a} and {b} textures look alike"
+        assert np.linalg.norm(shape[a] - shape[b], axis=1).max() > 8.0, f"{a} and {b} shapes"

@@ -11,7 +11,7 @@ from conftest import REPO
 
 @pytest.fixture(scope="module")
 def small_builds(native, data_dir, tmp_path_factory):
-    from facesketch.core import dataset
+    from facesketch.building import dataset
 
     s = dataset.BuildSettings(train_count=12, train_female=7, heldout_count=4, heldout_female=2,
                               texture_size=64, skin_tone_components=3)
@@ -46,7 +46,7 @@ def test_small_build_counts(small_builds):
 
 
 def test_skin_blend_weights():
-    from facesketch.core.dataset import skin_blend
+    from facesketch.building.dataset import skin_blend
 
     assert skin_blend(20) == [("young", 1.0)]
     assert skin_blend(90) == [("old", 1.0)]

@@ -1,4 +1,4 @@
-"""The held-out evaluation (facesketch.core.evaluate) in quick mode, and its error measure."""
+"""The held-out evaluation (facesketch.evaluation.evaluate) in quick mode, and its error measure."""
 
 import json
 import math
@@ -9,7 +9,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def quick_run(model_dir, tmp_path_factory):
-    from facesketch.core import evaluate
+    from facesketch.evaluation import evaluate
 
     out = tmp_path_factory.mktemp("evaluation")
     doc = evaluate.evaluate(model=model_dir, out=out, quick=True, figures_dir=None, progress=None)
@@ -28,7 +28,7 @@ def test_outputs_written(quick_run):
 
 
 def test_results_structure_and_values(quick_run):
-    from facesketch.core import evaluate
+    from facesketch.evaluation import evaluate
 
     _, doc = quick_run
     res = doc["results"]
@@ -63,7 +63,8 @@ def test_meshik_beats_mean_face(quick_run):
 
 
 def test_error_of_truth_against_itself_is_zero(model_dir):
-    from facesketch.core import evaluate, reconstruct
+    from facesketch.evaluation import evaluate
+    from facesketch.core import reconstruct
 
     rec = reconstruct.Reconstructor(model_dir)
     truth = np.load(model_dir / "dataset" / "heldout_vertices.npy")[0]
@@ -87,7 +88,8 @@ def test_error_of_truth_against_itself_is_zero(model_dir):
 def test_similarity_never_has_a_larger_rms_than_rigid(model_dir):
     """Both alignments are least-squares optimal and a similarity includes every rigid motion,
     so its root-mean-square error can only be smaller (the mean error can be larger)."""
-    from facesketch.core import evaluate, reconstruct
+    from facesketch.evaluation import evaluate
+    from facesketch.core import reconstruct
 
     rec = reconstruct.Reconstructor(model_dir)
     truth = np.load(model_dir / "dataset" / "heldout_vertices.npy")[0]
@@ -106,7 +108,7 @@ def test_the_landmark_files_carry_the_pixel_noise(quick_run):
 
 
 def test_protocol_is_deterministic_and_nested():
-    from facesketch.core import evaluate
+    from facesketch.evaluation import evaluate
 
     a, b = evaluate.draw_protocol(30), evaluate.draw_protocol(30)
     assert all(np.array_equal(x["unit_noise"], y["unit_noise"]) for x, y in zip(a, b))

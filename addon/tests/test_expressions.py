@@ -22,8 +22,9 @@ if not (DATA / "ict_facekit" / "expression_deltas_f32.npy").is_file() or \
     pytest.skip(f"open data not found in {DATA}", allow_module_level=True)
 
 from facesketch.core import expressions as X  # noqa: E402
-from facesketch.core import ict  # noqa: E402
-from facesketch.core import template as T  # noqa: E402
+from facesketch.building import expression_table as XB  # noqa: E402
+from facesketch.building import ict  # noqa: E402
+from facesketch.building import template as T  # noqa: E402
 from facesketch.core.paths import project_data_dir  # noqa: E402
 
 #: Measured on the face rows: the largest mirror mismatch of an _L/_R pair is 0.62 mm
@@ -53,7 +54,7 @@ def transfer(template):
 
 @pytest.fixture(scope="module")
 def groups():
-    return X._vertex_groups(DATA)
+    return XB._vertex_groups(DATA)
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,7 @@ def head_rows(base_model, groups):
 @pytest.fixture(scope="module")
 def built(template, transfer):
     t0 = time.perf_counter()
-    table = X.build_expression_table(template, template.hm08_vertices, DATA, transfer)
+    table = XB.build_expression_table(template, template.hm08_vertices, DATA, transfer)
     return table, time.perf_counter() - t0
 
 
@@ -93,7 +94,7 @@ def face_table(built, tmp_path_factory):
 @pytest.fixture(scope="module")
 def head_built(template, transfer, head_rows):
     t0 = time.perf_counter()
-    table = X.build_expression_table(template, head_rows, DATA, transfer)
+    table = XB.build_expression_table(template, head_rows, DATA, transfer)
     return table, time.perf_counter() - t0
 
 
@@ -333,7 +334,7 @@ def test_back_of_the_head_does_not_move(head_table, template, transfer, base_mod
     # nor does the body below the neck cut, for any hm08 vertex list
     _, xa = base_model
     low = np.flatnonzero((np.arange(len(xa)) < X.HM08_BODY_VERTICES) & (xa[:, 1] < -250))[::50]
-    t = X.build_expression_table(template, low, DATA, transfer)
+    t = XB.build_expression_table(template, low, DATA, transfer)
     assert np.abs(t.deltas).max() == 0.0
 
 
@@ -344,15 +345,15 @@ def test_head_motion_fades_to_zero(template, transfer, base_model):
 
     base, x = base_model
     q = base.quads[(base.quads < X.HM08_BODY_VERTICES).all(1)]
-    g, _ = X._edge_graph(len(x), np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]), x)
+    g, _ = XB._edge_graph(len(x), np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]), x)
     dist = dijkstra(g, indices=template.hm08_vertices, min_only=True)
-    rows = np.flatnonzero((dist > 0) & (dist < X.HEAD_RADIUS_MM + 20.0))
-    t = X.build_expression_table(template, rows, DATA, transfer)
+    rows = np.flatnonzero((dist > 0) & (dist < XB.HEAD_RADIUS_MM + 20.0))
+    t = XB.build_expression_table(template, rows, DATA, transfer)
     m = np.linalg.norm(t.deltas, axis=2).max(0)
     d = dist[rows]
-    assert np.all(m[d >= X.HEAD_RADIUS_MM] == 0.0)
+    assert np.all(m[d >= XB.HEAD_RADIUS_MM] == 0.0)
     near = d < 10.0
-    band = (d >= X.HEAD_RADIUS_MM - 5.0) & (d < X.HEAD_RADIUS_MM)
+    band = (d >= XB.HEAD_RADIUS_MM - 5.0) & (d < XB.HEAD_RADIUS_MM)
     assert near.any() and band.any()
     # measured: 39 mm next to the face, 0.5 mm in the last 5 mm (26 mm there without the fade)
     assert m[near].max() > 20.0 and m[band].max() < 1.5
@@ -391,7 +392,7 @@ def test_head_follows_the_face_smoothly(head_table, template, base_model):
 def test_rejects_bad_vertex_lists(template, transfer):
     for bad in ([], [-1], [10 ** 6], [[1, 2]], [0.5], [3, 3]):
         with pytest.raises(ValueError):
-            X.build_expression_table(template, np.asarray(bad), DATA, transfer)
+            XB.build_expression_table(template, np.asarray(bad), DATA, transfer)
 
 
 # ---------------------------------------------------------------------------------------------

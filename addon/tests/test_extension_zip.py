@@ -39,6 +39,19 @@ def test_size_and_layout(ext):
     assert len(doc["subjects"]) >= 10
 
 
+def test_only_runtime_and_glue_ship(ext):
+    """The extension holds the glue and the runtime wheels; model building and evaluation
+    (facesketch.building, facesketch.evaluation) stay out (issue 11)."""
+    glue = {n for n in ext.namelist() if n.endswith(".py")}
+    assert {"operators.py", "scene.py", "faces.py", "blender_data.py", "export.py"} <= glue
+    for w in [n for n in ext.namelist() if n.endswith(".whl")]:
+        mods = {n for n in zipfile.ZipFile(io.BytesIO(ext.read(w))).namelist() if n.endswith(".py")}
+        assert {"facesketch/core/pipeline.py", "facesketch/core/options.py",
+                "facesketch/api.py"} <= mods, w
+        extra = [n for n in mods if n.startswith(("facesketch/building/", "facesketch/evaluation/"))]
+        assert not extra, (w, extra[:5])
+
+
 def test_manifest_lists_one_manylinux_wheel_per_abi(ext):
     manifest = ext.read("blender_manifest.toml").decode()
     assert 'id = "facesketch"' in manifest and 'blender_version_min = "4.2.0"' in manifest

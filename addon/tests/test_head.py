@@ -243,6 +243,99 @@ def test_parts_sit_where_they_belong(head_out, rec):
     assert np.median(d) < 3.0                                   # on the reconstructed surface
 
 
+# ---------------------------------------------------------------- the parts' expressions
+def _part_deltas(head_out, name):
+    out = head_out.head
+    return out.part_deltas, out.expression_names.index(name)
+
+
+def _group_of_refs(hm, rec, data_dir, proxy, group):
+    """Per vertex of the proxy: does its first reference vertex belong to the hm08 group?"""
+    groups = json.loads((data_dir / "makehuman" / "mesh_metadata" /
+                         "basemesh_vertex_groups.json").read_text())
+    ids = np.concatenate([np.arange(a, b + 1) for a, b in groups[group]])
+    ref = hm.part_assets(proxy)["ref"][:, 0]
+    return np.isin(hm.a["hm08"][ref], ids)
+
+
+def test_teeth_and_tongue_follow_jaw_open(head_out, hm, rec, data_dir):
+    """jawOpen moves the lower teeth and the tongue down with the jaw (>= 5 mm), the upper
+    teeth stay (< 1 mm): the proxy rule applied to the head's deltas."""
+    d, k = _part_deltas(head_out, "jawOpen")
+    lower = _group_of_refs(hm, rec, data_dir, "Teeth_Base", "helper-lower-teeth")
+    upper = _group_of_refs(hm, rec, data_dir, "Teeth_Base", "helper-upper-teeth")
+    assert lower.sum() > 100 and upper.sum() > 100 and not (lower & upper).any()
+    teeth = d["teeth"][k]
+    assert np.median(teeth[lower, 1]) <= -5.0 and teeth[lower, 1].max() <= -3.0
+    assert np.linalg.norm(teeth[upper], axis=1).max() < 1.0
+    assert np.median(d["tongue"][k][:, 1]) <= -5.0
+    # the proxy rule on head + delta gives the same motion
+    h = head_out.head.head
+    src = {kk: p.name for kk, p in head_out.head.parts.items()}
+    from facesketch.core import expressions, head
+
+    all_d = expressions.for_face(head.expression_table(rec), None, h.all_vertices)
+    moved = head.Head(**{**h.__dict__, "all_vertices": h.all_vertices + all_d[k]})
+    for kind in ("teeth", "tongue", "eyebrows"):
+        got = hm.parts_vertices(moved, src)[kind] - hm.parts_vertices(h, src)[kind]
+        assert np.abs(got - d[kind][k]).max() < 1e-3, kind
+
+
+def test_lashes_close_with_the_lid(head_out, rec):
+    """eyeBlink_L: the left lashes' roots (lash vertices within 1.5 mm of the head) move with
+    the lid under them (their nearest head vertex, lid closing included: median error <= 0.3 mm;
+    the upper ones drop >= 90 % as far as their lid, which closes by > 3 mm at the upper lid
+    landmarks); the right lashes stay."""
+    d, k = _part_deltas(head_out, "eyeBlink_L")
+    out = head_out.head
+    h = out.head.vertices
+    hd = out.expression_deltas[k]
+    lash = out.parts["eyelashes"].vertices
+    dist = np.linalg.norm(lash[:, None] - h[None], axis=2)
+    nn, dmin = dist.argmin(1), dist.min(1)
+    left = (lash[:, 0] > 0) & (dmin < 1.5)
+    assert left.sum() > 20
+    err = np.linalg.norm(d["eyelashes"][k] - hd[nn], axis=1)[left]
+    assert np.median(err) <= 0.3 and err.max() < 2.0, (np.median(err), err.max())
+    names = list(rec.model.landmark_names)
+    up = [rec.landmark_vertices[i] for i, n in enumerate(names)
+          if n in ("eye_left_1", "eye_left_2", "eye_left_3")]
+    lid_drop = -out.expression_deltas[k][out.head.face_index[up], 1].mean()
+    upper_roots = left & (lash[:, 1] > lash[lash[:, 0] > 0, 1].mean())
+    assert lid_drop > 3.0
+    assert upper_roots.sum() > 10
+    assert -d["eyelashes"][k][upper_roots, 1].mean() >= 0.9 * -hd[nn[upper_roots], 1].mean()
+    assert np.abs(d["eyelashes"][k][lash[:, 0] < 0]).max() < 0.5
+
+
+def test_eyeballs_stay_rigid(head_out):
+    """In every expression each eyeball moves as one (a translation at most: no deformation)."""
+    d = head_out.head.part_deltas["eyes"]
+    eyes = head_out.head.parts["eyes"].vertices
+    for side in (eyes[:, 0] > 0, eyes[:, 0] < 0):
+        e = d[:, side]
+        assert np.abs(e - e[:, :1]).max() < 1e-5
+
+
+def test_parts_expressions_file(head_out, tmp_path):
+    """parts/expressions.npz: expressions.npz's names and, per part, [57, V_part, 3] float32 mm
+    in parts/<kind>.obj's vertex order; expressions.npz itself is unchanged (names, deltas)."""
+    from facesketch.core import pipeline
+
+    pipeline.write(head_out, tmp_path, {"format": "facesketch.report", "version": 1})
+    z = np.load(tmp_path / "expressions.npz")
+    assert sorted(z.files) == ["deltas", "names"]
+    zp = np.load(tmp_path / "parts" / "expressions.npz")
+    assert list(zp["names"]) == list(z["names"]) and len(z["names"]) == 57
+    assert sorted(zp.files) == sorted(["names", "eyes", "eyebrows", "eyelashes", "teeth",
+                                       "tongue"])
+    for kind, part in head_out.head.parts.items():
+        n_v = sum(1 for ln in (tmp_path / "parts" / f"{kind}.obj").read_text().splitlines()
+                  if ln.startswith("v "))
+        assert zp[kind].shape == (57, n_v, 3) and zp[kind].dtype == np.float32
+        assert np.array_equal(zp[kind], head_out.head.part_deltas[kind])
+
+
 def test_output_files(head_out, tmp_path):
     from facesketch.core import pipeline
 
@@ -276,13 +369,57 @@ def test_eyebrow_texture_is_dark_and_opaque_enough(head_out, tmp_path):
     src = np.asarray(images.read_image(part.texture), np.float32)
     out = np.asarray(images.read_image(tmp_path / "parts" / part.texture.name), np.float32)
     want = np.minimum(src[..., 3] * head.BROW_ALPHA_GAIN, 1.0)
-    assert np.abs(out[..., 3] - want).max() <= 1.5 / 255
+    assert (out[..., 3] >= want - 1.5 / 255).all()     # thickened (006), never thinned
     hair = src[..., 3] > 0.02
     assert np.median(out[..., 3][hair]) >= 0.6
     assert np.abs(out[..., :3][hair] - np.asarray(part.tint)).max() <= 1.5 / 255
     skin = np.asarray(head_out.report["head"]["texture"]["skin_rgb"])
     assert np.allclose(part.tint, np.round(skin * head.BROW_DARKEN, 4), atol=1e-4)
     assert max(part.tint) < 0.3
+
+
+@pytest.mark.parametrize("style", ["001", "006", "010"])
+def test_every_eyebrow_style_covers_its_card(hm, style):
+    """Each style's written card has a mean alpha >= BROW_MIN_ALPHA over its UV box (006's
+    sparse hairs are thickened: they gave 0.058 and rendered faint); 001, dense enough, is
+    only the gain."""
+    from facesketch.core import head, images
+
+    name = f"eyebrow{style}"
+    src_path = hm.bundle.head_files()["textures"][f"{name}/{name}.png"]
+    uv = hm.part_assets(name)["uv"]
+    out = head.brow_texture(src_path, (0.1, 0.07, 0.05), uv)
+    h, w = out.shape[:2]
+    box = out[int((1 - uv[:, 1].max()) * h):int(np.ceil((1 - uv[:, 1].min()) * h)),
+              int(uv[:, 0].min() * w):int(np.ceil(uv[:, 0].max() * w)), 3]
+    assert box.mean() >= head.BROW_MIN_ALPHA
+    if style == "001":
+        src = np.asarray(images.read_image(src_path), np.float32)[..., 3]
+        assert np.abs(out[..., 3] - np.minimum(src * head.BROW_ALPHA_GAIN, 1.0)).max() < 1e-6
+
+
+def test_brown_iris_is_brown_not_red(hm, tmp_path):
+    """The brown iris as written (the CLI's parts/brown_eye.png and the add-on's image): its
+    iris's mean hue is 25-35 degrees and its dark ring's >= 20 (MakeHuman's texture: 12 and
+    9, red-brown); the sclera keeps its colour; the other irises are the bundle's files as
+    they are."""
+    from facesketch.core import head, images
+
+    files = hm.bundle.head_files()["textures"]
+    src = np.asarray(images.read_image(files["HighPolyEyes/brown_eye.png"]), np.float32)
+    out = head.iris_texture(files["HighPolyEyes/brown_eye.png"], "brown")
+    sat = src[..., :3].max(-1) - src[..., :3].min(-1)
+    iris = (src[..., 3] > 0.5) & (sat > 0.08)
+
+    def hue(img):
+        r, g, b = img[..., :3][iris].mean(0)
+        return 60.0 * (g - b) / (r - b)
+
+    assert hue(src) < 15.0 and 25.0 <= hue(out) <= 35.0
+    iris = (sat > 0.12) & (src[..., :3].max(-1) < 0.55)     # its dark (reddest) ring
+    assert hue(src) < 10.0 and hue(out) >= 20.0
+    assert np.abs(out[sat < 0.03] - src[sat < 0.03]).max() < 1e-6
+    assert head.iris_texture(files["HighPolyEyes/green_eye.png"], "green") is None
 
 
 def test_head_texture_is_seamless(rec, head_out):
@@ -323,7 +460,7 @@ def test_head_texture_is_seamless(rec, head_out):
 def test_cartoon_head_takes_the_cartoon_colour(rec):
     from facesketch.core import cartoon, landmark_file, pipeline
 
-    cs_path = sorted((REPO / "data" / "cartoon").glob("*/face.obj"))[0]
+    cs_path = REPO / "data" / "cartoon" / "goblin" / "face.obj"  # the first of the two it was written for
     cs = cartoon.load_cs_face(cs_path, rec.triangles, rec.fs)
     out = pipeline.run(rec, pipeline.Request(landmark_file.read(EXAMPLE), texture_size=256,
                                              output="head", cartoon=pipeline.Cartoon(cs)))

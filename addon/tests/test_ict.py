@@ -17,8 +17,8 @@ if not (DATA / "ict_facekit" / "identity_deltas_f32.npy").is_file() or \
         raise RuntimeError(f"open data not found at {DATA} (set $FACESKETCH_DATA)")
     pytest.skip(f"open data not found in {DATA}", allow_module_level=True)
 
-from facesketch.core import ict  # noqa: E402
-from facesketch.core import template as T  # noqa: E402
+from facesketch.building import ict  # noqa: E402
+from facesketch.building import template as T  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ import pytest
 
 from conftest import _require
 
+from facesketch.building.landmark_picker import build_landmarks83
 from facesketch.core import landmarks83 as L
 from facesketch.core import paths
 
@@ -46,7 +47,7 @@ def template():
     data = paths.data_dir()
     if not (data / "makehuman" / "base.obj").is_file():
         _require(f"open data not found at {data} (set $FACESKETCH_DATA)")
-    from facesketch.core import template as T
+    from facesketch.building import template as T
     return T.build_template(data)
 
 
@@ -173,6 +174,6 @@ def test_save_load_roundtrip(tmp_path, entries):
 def test_regenerates_identically(entries, template_doc, template):
     data = paths.data_dir()
     assert [int(i) for i in template.hm08_vertices] == template_doc["hm08_vertices"]
-    again = L.build_landmarks83(template, data)
+    again = build_landmarks83(template, data)
     assert again == entries
-    assert again == L.build_landmarks83(template, data)  # deterministic
+    assert again == build_landmarks83(template, data)  # deterministic

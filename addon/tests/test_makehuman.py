@@ -1,4 +1,4 @@
-"""Tests of facesketch.core.makehuman (MakeHuman 1.1 synthetic population)."""
+"""Tests of facesketch.building.makehuman (MakeHuman 1.1 synthetic population)."""
 
 import os
 from collections import Counter
@@ -14,7 +14,7 @@ if not (DATA / "makehuman" / "targets").is_dir():
         raise RuntimeError(f"open data not found at {DATA} (set $FACESKETCH_DATA)")
     pytest.skip(f"open data not found at {DATA}", allow_module_level=True)
 
-from facesketch.core import makehuman as M  # noqa: E402
+from facesketch.building import makehuman as M  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_symmetric_subject_is_mirror_symmetric(tpl):
 
 def test_subject_composition_units(tpl):
     """One target by hand: base (dm) + w * target (dm), * 100 - origin."""
-    from facesketch.core import template as T
+    from facesketch.building import template as T
     base = T.read_base_mesh(DATA).vertices
     path = DATA / "makehuman" / "targets" / "chin" / "chin-width-incr.target"
     idx, dm = M.read_target(path)

@@ -23,12 +23,24 @@ def subjects(model_dir):
     return json.loads((model_dir / "dataset" / "subjects.json").read_text())["subjects"]
 
 
-def test_info_reports_the_interface_fields(info):
+@pytest.fixture(scope="module")
+def build_settings(model_dir):
+    """The settings the model was built with: one of build-model's configurations (issue 14:
+    the paper's 100 subjects, the default, or the 600-subject wide population)."""
+    from facesketch.building import dataset
+
+    s = json.loads((model_dir / "dataset" / "subjects.json").read_text())["settings"]
+    assert s in [c.as_dict() for c in dataset.CONFIGS.values()]
+    return s
+
+
+def test_info_reports_the_interface_fields(info, build_settings):
     assert 1900 <= info["template"]["vertices"] <= 2200
     assert info["template"]["triangles"] == 3940
     s = info["subjects"]
-    assert (s["train"], s["heldout"], s["female"], s["male"]) == (100, 30, 56, 44)
-    assert sum(s["by_ethnicity"].values()) == 100
+    n, nf = build_settings["train_count"], build_settings["train_female"]
+    assert (s["train"], s["heldout"], s["female"], s["male"]) == (n, 30, nf, n - nf)
+    assert sum(s["by_ethnicity"].values()) == n
     assert min(s["by_ethnicity"].values()) >= 30
     assert info["landmark_pca"]["explained_variance"] >= 0.95
     assert len(info["skin_tones"]) == 10
@@ -63,7 +75,7 @@ def test_subject_landmarks_are_the_landmark_vertices(model, model_dir):
     assert np.allclose(np.asarray(model.mean_vertices), v.mean(axis=0))
 
 
-def test_deformation_pca_per_group(model):
+def test_deformation_pca_per_group(model, build_settings):
     groups = {d.group: d for d in model.deformation}
     assert "all" in groups
     for g in ("female", "male"):
@@ -71,7 +83,7 @@ def test_deformation_pca_per_group(model):
             d = groups[f"{g}_{e}"]
             assert len(d.subjects) >= 10
             for p in (d.log_rotation, d.stretch):
-                assert p.explained_variance >= 0.95
+                assert p.explained_variance >= build_settings["deformation_variance"]
                 c = np.asarray(p.components)
                 assert np.allclose(c @ c.T, np.eye(len(c)), atol=1e-8)
     nf = model.num_triangles
@@ -101,9 +113,9 @@ def test_eigen_surfaces_are_mean_plus_scaled_eigenvectors(native, model):
     assert np.isclose(np.linalg.norm(step), np.sqrt(d.stretch.variances[2]))
 
 
-def test_skin_tone_likelihood_rows_are_probabilities(model, subjects):
+def test_skin_tone_likelihood_rows_are_probabilities(model, subjects, build_settings):
     psi = np.asarray(model.skin_tone_likelihood)
-    assert psi.shape == (100, 10)
+    assert psi.shape == (build_settings["train_count"], 10)
     assert (psi >= 0).all() and np.allclose(psi.sum(axis=1), 1.0)
     # Dark (African) subjects are most likely under the darkest bases, light ones under light.
     train = [s for s in subjects if s["split"] == "train"]
@@ -112,15 +124,15 @@ def test_skin_tone_likelihood_rows_are_probabilities(model, subjects):
     assert best[african].mean() > best[~african].mean()
 
 
-def test_dataset_labels_and_split(subjects, model_dir):
+def test_dataset_labels_and_split(subjects, model_dir, build_settings):
     train = [s for s in subjects if s["split"] == "train"]
     held = [s for s in subjects if s["split"] == "heldout"]
-    assert len(train) == 100 and len(held) == 30
+    assert len(train) == build_settings["train_count"] and len(held) == 30
     ages = np.array([s["age_years"] for s in train])
     assert ages.min() < 25 and ages.max() > 70
     hv = np.load(model_dir / "dataset" / "heldout_vertices.npy")
     tv = np.load(model_dir / "dataset" / "train_vertices.npy")
-    d = np.linalg.norm((hv[:, None] - tv[None]).reshape(30, 100, -1), axis=2)
+    d = np.linalg.norm((hv[:, None] - tv[None]).reshape(len(hv), len(tv), -1), axis=2)
     assert d.min() > 1.0  # no held-out subject duplicates a training subject
     for s in subjects:
         assert (model_dir / "dataset" / s["texture"]).is_file()

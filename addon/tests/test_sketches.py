@@ -1,4 +1,4 @@
-"""Sketch sets (facesketch.core.sketches): style samplers, job lists, the cache key, the manifest.
+"""Sketch sets (facesketch.building.sketches): style samplers, job lists, the cache key, the manifest.
 
 Everything but the last test runs without Blender, on a small synthetic "model" folder; the last
 renders one held-out subject of the built model with Blender (skipped without Blender).
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, _require
-from facesketch.core import sketches as sk
+from facesketch.building import sketches as sk
 from facesketch.core.obj import write_obj
 
 #: The ranges the module docstring documents (train, heldout).

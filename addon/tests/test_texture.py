@@ -36,9 +36,12 @@ def test_search_follows_eq6_within_the_chosen_group(rec, synth):
 
 def test_search_prefers_the_subject_whose_landmarks_match(rec, synth, monkeypatch):
     # With the tone term made uninformative, a subject's own landmarks rank it first everywhere.
-    i = next(k for k, s in enumerate(synth.train) if s["gender"] == "female" and s["ethnicity"] == "african")
-    lm = np.asarray(rec.model.subject_landmarks)[i].reshape(-1, 3)
+    # (the subject most likely under its tone, so no other subject's tone term can outweigh its
+    # landmarks: with shared textures, issue 14, many subjects have equal tones)
+    members = [k for k, s in enumerate(synth.train) if s["gender"] == "female" and s["ethnicity"] == "african"]
     psi = np.asarray(rec.model.skin_tone_likelihood)
+    i = max(members, key=lambda k: psi[k].max())
+    lm = np.asarray(rec.model.subject_landmarks)[i].reshape(-1, 3)
     tone = int(np.argmax(psi[i]))
     ranking = synth.search(lm, "female", "african", tone)
     for region, ranked in ranking.items():
@@ -63,7 +66,7 @@ def test_search_follows_the_tone_when_landmarks_tie(rec, synth):
 
 def test_synthesized_texture_uses_each_regions_choice(rec, synth):
     lm = np.asarray(rec.model.subject_landmarks)[3].reshape(-1, 3)
-    img, info = synth.synthesize(lm, "female", "european", 2)
+    img, info = synth.blend_regions(lm, "female", "european", 2)
     assert img.shape == (256, 256, 3) and np.isfinite(img).all()
     assert set(info["regions"]) == {"eyes", "brows", "nose", "mouth", "outline"}
     base = synth.subject_texture(info["regions"]["outline"]["subject"])
@@ -71,6 +74,14 @@ def test_synthesized_texture_uses_each_regions_choice(rec, synth):
     assert np.abs(img[outside] - base[outside]).max() < 1e-5  # the base is untouched outside the regions
     # Outside the UV layout nothing is written but the base's own background.
     assert np.abs(img[~synth.layout.valid] - base[~synth.layout.valid]).max() < 1e-6
+    # synthesize = blend_regions, then the skin-tone transfer (and nothing else)
+    from facesketch.core import skin_tone
+
+    full, finfo = synth.synthesize(lm, "female", "european", 2)
+    want, _ = skin_tone.transfer_tone(img, synth.forehead_mask, synth.layout.valid,
+                                      rec.model.skin_tones.means[2], rec.fs)
+    assert np.array_equal(full, want) and finfo["regions"] == info["regions"]
+    assert np.abs(full[~synth.layout.valid] - base[~synth.layout.valid]).max() < 1e-6
 
 
 def test_hsv_cartoon_texture_keeps_the_cs_face_hue(rec, synth):

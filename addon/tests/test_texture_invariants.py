@@ -46,7 +46,7 @@ def test_poisson_blend_is_seamless_where_a_hard_paste_is_not(synth):
     from facesketch.core import texture
 
     s, lm3 = synth
-    out, report = s.synthesize(lm3, "female", "european", 0)
+    out, report = s.blend_regions(lm3, "female", "european", 0)
     valid = s.layout.valid
     ref = s.subject_texture(report["regions"]["outline"]["subject"]).copy()
     for region in texture.BLEND_ORDER:

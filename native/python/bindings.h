@@ -27,5 +27,6 @@ void bind_texture(py::module_& m);
 void bind_landmarks(py::module_& m);
 void bind_poisson(py::module_& m);
 void bind_png(py::module_& m);
+void bind_registration(py::module_& m);
 
 }  // namespace facesketch::python

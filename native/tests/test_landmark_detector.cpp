@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <stdexcept>
 
@@ -361,4 +362,62 @@ TEST(ActiveShapeModel, TrainerRejectsBadExamples) {
   nb(0, 0) = 1000;
   EXPECT_THROW(ActiveShapeModelTrainer{nb}, std::invalid_argument);
   EXPECT_EQ(landmark_contour_neighbours_83().rows(), 83);
+}
+
+TEST(LandmarkDetector, FitWeightFallsWithProfileCostAndWithoutInk) {
+  EXPECT_DOUBLE_EQ(fit_weight(0.0, 1), 1.0);
+  EXPECT_DOUBLE_EQ(fit_weight(0.0, -1), 1.0);  // a landmark that need not be inked
+  EXPECT_DOUBLE_EQ(fit_weight(1.0, 1), 0.5);
+  double last = 2.0;
+  for (double c : {0.0, 0.5, 1.0, 3.0, 10.0, 1e6}) {
+    const double w = fit_weight(c, 1);
+    EXPECT_GT(w, 0.0);
+    EXPECT_LE(w, 1.0);
+    EXPECT_LT(w, last);
+    EXPECT_DOUBLE_EQ(fit_weight(c, 0), kNoInkWeight * w);
+    last = w;
+  }
+  EXPECT_DOUBLE_EQ(fit_weight(-3.0, 1), 1.0);  // a negative cost counts as 0
+  EXPECT_GE(fit_weight(std::nan(""), 1), 0.0);
+  EXPECT_LT(fit_weight(std::numeric_limits<double>::infinity(), 1), 1e-100);
+}
+
+TEST(LandmarkDetector, WeightedShapeFitReducesToTheUnweightedOneAndIgnoresDownweightedOutliers) {
+  const LandmarkDetector d(toy_model());
+  std::mt19937_64 rng(123);
+  const MatrixXdR p = toy_shape(rng, 512);
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(kPoints);
+  const MatrixXdR plain = d.fit_shape(p);
+  // weights of 1, or any common weight, reproduce the unweighted fit
+  EXPECT_LT((d.fit_shape(p, ones) - plain).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((d.fit_shape(p, 0.37 * ones) - plain).cwiseAbs().maxCoeff(), 1e-6);
+  // one point thrown 150 px away: with weight 1 it drags the fit, with a small weight it does not
+  MatrixXdR bad = p;
+  bad.row(20) += Eigen::RowVector2d(150.0, -120.0);
+  Eigen::VectorXd w = ones;
+  w[20] = 1e-4;
+  const double dragged = mean_error(d.fit_shape(bad), plain);
+  const double kept = mean_error(d.fit_shape(bad, w), plain);
+  EXPECT_GT(dragged, 2.0);
+  EXPECT_LT(kept, 0.1);
+  EXPECT_LT(kept, 0.05 * dragged);
+  // the down-weighted point itself follows the shape, not its outlying target
+  EXPECT_LT((d.fit_shape(bad, w).row(20) - plain.row(20)).norm(), 1.0);
+}
+
+TEST(LandmarkDetector, MultiStartAndWeightedFitChangeTheSearchAndEachFindsTheFace) {
+  // every variant finds the toy faces; off/on differ (the options are wired into the search)
+  const LandmarkDetector d(toy_model());
+  std::mt19937_64 rng(2025);
+  const MatrixXdR truth = toy_shape(rng, 600);
+  const Image img = draw_toy(truth, 600, 2.0);
+  const double iod =
+      (truth.topRows(8).colwise().mean() - truth.middleRows(8, 8).colwise().mean()).norm();
+  LandmarkDetectorOptions off;
+  off.multi_start = off.weighted_fit = false;
+  const LandmarkDetection a = d.detect(img, off), b = d.detect(img);
+  EXPECT_LT(mean_error(a.points, truth) / iod, 0.04);
+  EXPECT_LT(mean_error(b.points, truth) / iod, 0.04);
+  EXPECT_GT((a.points - b.points).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_EQ(d.detect(img, off).points, a.points);  // deterministic
 }

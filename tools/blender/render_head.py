@@ -12,9 +12,10 @@ HEAD_DIR holds head.obj (+ .mtl, texture), parts/*.obj and expressions.npz (name
 * ``front``, ``three_quarter``: the neutral head, straight on and turned 35 degrees;
 * ``smile`` (mouthSmile_L + mouthSmile_R), ``blink`` (eyeBlink_L + eyeBlink_R),
   ``jawOpen``: front views with those expressions at weight 1, applied as shape keys made from
-  expressions.npz (basis + delta, in Blender's frame). The eyebrows and eyelashes follow the
-  head's deltas (inverse-distance mean of their 4 nearest head vertices), so the lashes close
-  with the lids; the eyes, teeth and tongue stay.
+  expressions.npz (basis + delta, in Blender's frame). The parts take theirs from
+  parts/expressions.npz (the lashes close with the lids, the lower teeth and the tongue follow
+  the jaw); without it the eyebrows and eyelashes follow the head's deltas (inverse-distance
+  mean of their 4 nearest head vertices) and the eyes, teeth and tongue stay.
 
 Only the head is rendered, not face.obj (the head's face region is the face: both would
 z-fight). The OBJs are in the model frame (mm, +Y up, facing +Z), imported into Blender's Z-up,
@@ -194,13 +195,21 @@ def main():
         # mm model-frame deltas -> Blender's frame (a linear map: same as the positions')
         deltas_b = to_blender(deltas)
         add_keys(head, needed, deltas_b, basis)
-        for kind in FOLLOW:
+        part_npz = os.path.join(folder, "parts", "expressions.npz")
+        pz = np.load(part_npz) if os.path.isfile(part_npz) else None
+        for kind in (PARTS if pz is not None else FOLLOW):
             if kind not in parts:
                 continue
             pobj = parts[kind][0]
             pv = np.empty(len(pobj.data.vertices) * 3, np.float32)
             pobj.data.vertices.foreach_get("co", pv)
             pv = pv.reshape(-1, 3).astype(np.float64)
+            if pz is not None and kind in pz.files and [str(x) for x in pz["names"]] == names \
+                    and pz[kind].shape[1] == len(pv):
+                # the CLI's parts/expressions.npz (the proxy rule on the head's deltas)
+                sel = [names.index(e) for e in needed]
+                add_keys(pobj, needed, to_blender(np.asarray(pz[kind], np.float64)[sel]), pv)
+                continue
             d2 = ((pv[:, None, :] - basis[None, :, :]) ** 2).sum(-1)
             nn = np.argsort(d2, axis=1)[:, :4]
             w = 1.0 / (np.sqrt(np.take_along_axis(d2, nn, 1)) + 1e-4)
@@ -277,7 +286,7 @@ def main():
 
     out_prefix = os.path.abspath(a.out)
     os.makedirs(os.path.dirname(out_prefix), exist_ok=True)
-    keyed = [head] + [parts[k][0] for k in FOLLOW if k in parts]
+    keyed = [head] + [parts[k][0] for k in PARTS if k in parts]
     lights = []
     t1 = time.perf_counter()
     times = []

@@ -70,9 +70,9 @@ def prepare():
                         bpy.utils.unregister_class(cls)
                     except RuntimeError:
                         pass
-        operators = importlib.import_module(f"{ADDON}.operators")
+        scene_mod = importlib.import_module(f"{ADDON}.scene")
         sketch = bpy.data.objects["FaceSketch Sketch"]
-        operators.front_view(bpy.context, sketch)
+        scene_mod.front_view(bpy.context, sketch)
         space.region_3d.view_distance = 2.2 * sketch.empty_display_size
     except Exception as exc:  # noqa: BLE001
         import traceback

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import landmark_file as _lf
+from . import options as _options
 from . import pipeline as _pipeline
 
 REPORT = "batch_report.json"
@@ -60,11 +61,11 @@ class Job:
     """What every input of a batch shares: the settings and outputs of pipeline.Request."""
 
     settings: object
-    texture_size: int | None = 1024
+    texture_size: int | None = _options.TEXTURE_SIZE.default
     cartoon: object = None  # a pipeline.Cartoon
-    output: str = "face"    # pipeline.Request's output, iris and eyebrows
-    iris: str = "brown"
-    eyebrows: str = "001"
+    output: str = _options.OUTPUT.default    # pipeline.Request's output, iris and eyebrows
+    iris: str = _options.IRIS.default
+    eyebrows: str = _options.EYEBROWS.default
     report_head: dict = field(default_factory=lambda: {"format": "facesketch.report", "version": 1})
 
 

@@ -21,8 +21,19 @@ HEAD_OBJECT = "FaceSketch Head"
 PART_OBJECTS = {"eyes": "FaceSketch Eyes", "eyebrows": "FaceSketch Eyebrows",
                 "eyelashes": "FaceSketch Eyelashes", "teeth": "FaceSketch Teeth",
                 "tongue": "FaceSketch Tongue"}
+#: Make Cartoon with Output: Head: the cartoon's head and its parts (the names above with
+#: "Cartoon" after "FaceSketch").
+CARTOON_HEAD_OBJECT = "FaceSketch Cartoon Head"
+CARTOON_PART_OBJECTS = {k: v.replace("FaceSketch ", "FaceSketch Cartoon ", 1)
+                        for k, v in PART_OBJECTS.items()}
 BASIS = "Basis"
-OUTPUTS = ("face", "head")
+#: The parts whose material takes its image's alpha (cards, rendered dithered); every other
+#: material (skin, eyes, teeth, tongue) is opaque.
+ALPHA_CARDS = ("eyebrows", "eyelashes")
+#: A face whose every corner's texel has an alpha below this is left out of the part's mesh
+#: (the eyes' cornea shell: transparent all over in MakeHuman's iris textures; drawn opaque it
+#: would hide the iris).
+CLEAR_ALPHA = 0.5
 
 #: Principled BSDF settings per part (the head gets the face's skin material).
 PART_SHADING = {
@@ -32,19 +43,6 @@ PART_SHADING = {
     "teeth": {"Roughness": 0.3, "Specular": 0.4, "Subsurface": 0.1},
     "tongue": {"Roughness": 0.4, "Specular": 0.4, "Subsurface": 0.2},
 }
-
-
-def iris_items() -> list[tuple[str, str, str]]:
-    """EnumProperty items of the irises (head.IRISES, upper-case identifiers)."""
-    nice = {"bluegreen": "Blue-green", "brownlight": "Light brown", "deepblue": "Deep blue",
-            "lightblue": "Light blue"}
-    return [(bl.enum_id(w), nice.get(w, w.capitalize()), f"The {nice.get(w, w).lower()} iris "
-             "texture of MakeHuman's eyes") for w in _head.IRISES]
-
-
-def eyebrow_items() -> list[tuple[str, str, str]]:
-    return [(s, f"Style {s}", f"MakeHuman's eyebrow{s} cards, coloured from the skin tone")
-            for s in _head.EYEBROW_STYLES]
 
 
 def polygon_arrays(vertices_mm, face_sizes, face_vertices, face_uv, uv):
@@ -68,9 +66,47 @@ def head_arrays(head: "_head.Head"):
                           np.asarray(head.quad_uv).ravel(), head.uv)
 
 
-def part_arrays(part: "_head.Part"):
-    return polygon_arrays(part.vertices, part.face_sizes, part.face_vertices, part.face_uv,
-                          part.uv)
+def part_arrays(part: "_head.Part", keep=None):
+    """polygon_arrays of the part; ``keep``: a bool per face (visible_faces), all when None.
+    The vertices are all kept (the arrays, shape keys and live updates stay in the part's
+    vertex order); the faces left out leave their vertices loose."""
+    if keep is None:
+        return polygon_arrays(part.vertices, part.face_sizes, part.face_vertices,
+                              part.face_uv, part.uv)
+    keep = np.asarray(keep, bool)
+    sizes = np.asarray(part.face_sizes, np.int64)
+    if keep.shape != sizes.shape:
+        raise ValueError(f"keep must have one flag per face ({len(sizes)})")
+    corner = np.repeat(keep, sizes)
+    return polygon_arrays(part.vertices, sizes[keep], np.asarray(part.face_vertices)[corner],
+                          np.asarray(part.face_uv)[corner], part.uv)
+
+
+def visible_faces(part: "_head.Part", rgba) -> np.ndarray:
+    """Per face of the part: does any corner's texel of ``rgba`` (H x W x 4, the part's
+    texture) have an alpha >= CLEAR_ALPHA (nearest texel)? True everywhere for an image
+    without alpha."""
+    img = np.asarray(rgba)
+    sizes = np.asarray(part.face_sizes, np.int64)
+    if img.ndim != 3 or img.shape[2] < 4:
+        return np.ones(len(sizes), bool)
+    h, w = img.shape[:2]
+    uv = np.asarray(part.uv, np.float64)
+    x = np.clip((uv[:, 0] * w).astype(np.int64), 0, w - 1)
+    y = np.clip(((1.0 - uv[:, 1]) * h).astype(np.int64), 0, h - 1)
+    opaque_uv = img[y, x, 3] >= CLEAR_ALPHA
+    starts = np.cumsum(sizes) - sizes
+    return np.maximum.reduceat(opaque_uv[np.asarray(part.face_uv)].astype(np.int8), starts) > 0
+
+
+def card_tint(rgba) -> tuple:
+    """A card's colour (sRGB 0..1): the alpha-weighted mean of its texture (H x W x 4), so its
+    material takes only the image's alpha (one image per material: glTF-clean)."""
+    img = np.asarray(rgba, np.float64)
+    a = img[..., 3]
+    if a.sum() <= 0:
+        return tuple(float(x) for x in img[..., :3].reshape(-1, 3).mean(0))
+    return tuple(float(x) for x in (img[..., :3] * a[..., None]).sum((0, 1)) / a.sum())
 
 
 def blender_co(vertices_mm) -> np.ndarray:

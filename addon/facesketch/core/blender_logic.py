@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import time
 from dataclasses import dataclass
@@ -41,7 +40,8 @@ import numpy as np
 
 from . import landmark_file as _lf
 from .detect import LOW_CONFIDENCE  # noqa: F401  (the panel's warning threshold)
-from .reconstruct import ETHNICITIES, GENDERS  # noqa: F401  (the enum items of the scene settings)
+from . import paths as _paths
+from .options import MODEL_BUILD_HINT, SKIN_TONES, enum_id  # noqa: F401  (options.py owns them)
 
 # ---- names (INTERFACE.md "Blender add-on")
 LANDMARK_COLLECTION = "FaceSketch Landmarks"
@@ -49,6 +49,15 @@ FACE_OBJECT = "FaceSketch Face"
 CARTOON_OBJECT = "FaceSketch Cartoon"
 SKETCH_OBJECT = "FaceSketch Sketch"
 CS_FACE_OBJECT = "FaceSketch CS-Face"
+
+
+def texture_image_name(object_name: str) -> str:
+    """The packed image that holds an object's texture: ``"<object name> Texture"``."""
+    return object_name + " Texture"
+
+
+FACE_IMAGE = texture_image_name(FACE_OBJECT)        # "FaceSketch Face Texture"
+CARTOON_IMAGE = texture_image_name(CARTOON_OBJECT)  # "FaceSketch Cartoon Texture"
 
 #: Larger side of the sketch image empty, metres (a face drawn at ~60% of the image height is
 #: then roughly life size).
@@ -77,19 +86,11 @@ REGION_DISPLAY = {"eye_left": "SPHERE", "eye_right": "SPHERE", "brow_left": "CUB
                   "outline": "PLAIN_AXES"}
 
 
-# ---- enums: identifiers are the CLI words upper-cased with _ for -
-def enum_id(word: str) -> str:
-    return word.upper().replace("-", "_")
-
-
+# ---- enums: identifiers are the CLI words upper-cased with _ for - (options.enum_id); the
+# choices themselves are registered in options.py
 def cli_word(identifier: str) -> str:
+    """The command line's word of an enum identifier (the inverse of options.enum_id)."""
     return identifier.lower().replace("_", "-")
-
-
-METHODS = ("meshik", "rbf", "linear", "mean")
-CARTOON_MODES = ("surface-only", "blend")
-CARTOON_COLORS = ("rgb", "hsv")
-PROJECTIONS = ("file", "perspective", "parallel")
 
 
 # ---- model frame <-> Blender frame
@@ -455,21 +456,10 @@ EXTENSION_BUNDLE_DIR = "model"
 
 
 def resolve_model_dir(preference: str, extension_dir) -> Path:
-    """The model bundle to use: the add-on preference, else the bundle inside the installed
-    extension, else $FACESKETCH_MODEL; when none exists, the extension's (for the error)."""
-    if preference and preference.strip():
-        return Path(os.path.expanduser(preference.strip()))
-    bundled = Path(extension_dir) / EXTENSION_BUNDLE_DIR
-    if bundled.exists():
-        return bundled
-    env = os.environ.get("FACESKETCH_MODEL")
-    if env:
-        return Path(env)
-    return bundled
-
-
-MODEL_BUILD_HINT = ("reinstall the FaceSketch extension, or set the model path in the add-on "
-                    "preferences to a model bundle (`tools/facesketch build-model` makes one)")
+    """The model bundle to use (paths.model_dir): the add-on preference, else the bundle inside
+    the installed extension, else $FACESKETCH_MODEL; when none exists, the extension's (for the
+    error)."""
+    return _paths.model_dir(preference, bundled=Path(extension_dir) / EXTENSION_BUNDLE_DIR)
 
 
 #: The remedies the bundle's own messages end with (the command line's words); the add-on says
@@ -494,11 +484,7 @@ def check_model_dir(d):
         raise _bundle.BundleError(model_message(exc)) from None
 
 
-# ---- choices checked, not clamped
-#: The model's skin tones are numbered 0..SKIN_TONES - 1.
-SKIN_TONES = 10
-
-
+# ---- choices checked, not clamped (SKIN_TONES: options.py)
 def check_skin_tone(index) -> int:
     """A skin-tone number, or ValueError naming the value and the range (never clamped)."""
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or \

@@ -22,7 +22,7 @@ This module owns the bundle's layout; nothing else builds its paths. A bundle is
   subject entries carry their skin (age brackets, variant) and tone, so the head skin is the
   one the face texture's base came from.
 
-``build-model`` writes it to ``<model dir>/bundle``; ``package-addon`` puts a copy inside the
+``build-model`` writes it to ``<model dir>/bundle`` (:mod:`facesketch.building.bundle_writer`); ``package-addon`` puts a copy inside the
 Blender extension, where the add-on finds it with no preference set.
 
 Opening checks the format, the version and every listed file's presence and size, so a truncated,
@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from pathlib import Path
 
 FORMAT = "facesketch.bundle"
@@ -228,144 +227,10 @@ class ModelBundle:
         return f"ModelBundle({str(self.root)!r})"
 
 
-def resolve(model: os.PathLike | str | None = None, default: os.PathLike | str | None = None) -> Path:
+def resolve(model: os.PathLike | str | None = None) -> Path:
     """The bundle folder to use: ``model`` (a bundle, or a model directory holding one), else
-    ``$FACESKETCH_MODEL``, else ``default`` (the checkout's build/model). The path is returned
-    as given; ModelBundle.open validates it."""
-    if model:
-        return Path(os.path.expanduser(str(model)))
-    env = os.environ.get("FACESKETCH_MODEL")
-    if env:
-        return Path(env)
-    if default is None:
-        from .paths import model_dir
+    ``$FACESKETCH_MODEL``, else the checkout's build/model (paths.model_dir: one resolution for
+    every command and the add-on). The path is returned as given; ModelBundle.open validates it."""
+    from .paths import model_dir
 
-        return model_dir()
-    return Path(default)
-
-
-# ---- writing (model building)
-def _summary(subjects: list[dict]) -> dict:
-    train = [s for s in subjects if s["split"] == "train"]
-    held = [s for s in subjects if s["split"] == "heldout"]
-    return {
-        "train": len(train), "heldout": len(held),
-        "female": sum(s["gender"] == "female" for s in train),
-        "male": sum(s["gender"] == "male" for s in train),
-        "by_ethnicity": {e: sum(s["ethnicity"] == e for s in train)
-                         for e in ("european", "african", "asian")},
-        "age_years": {"min": round(min(s["age_years"] for s in train), 1),
-                      "max": round(max(s["age_years"] for s in train), 1)} if train else {},
-        "heldout_female": sum(s["gender"] == "female" for s in held),
-        "heldout_male": sum(s["gender"] == "male" for s in held),
-    }
-
-
-def _write_head(tmp: Path, data: Path | None, subjects: list[dict], progress=None) -> dict:
-    """The head assets (format version 2) into ``tmp/head``; returns the manifest's head
-    section. Skins: every non-"special suit" MakeHuman skin a subject can use."""
-    import numpy as np
-
-    from . import dataset as _dataset
-    from . import expressions as _expressions
-    from . import head as _head
-    from . import makehuman as _mh
-    from .paths import data_dir as _data_dir
-
-    data = Path(_data_dir(data))
-    assets = _head.build_assets(data, progress=progress)
-    hd = tmp / HEAD_DIR
-    (hd / "parts").mkdir(parents=True)
-    np.savez(hd / "head.npz", **assets["head"])
-    parts = {}
-    for name, p in assets["parts"].items():
-        arrays = {k: v for k, v in p.items() if isinstance(v, np.ndarray)}
-        arrays["format_version"] = np.array([_head.ASSET_VERSION], np.int64)
-        rel = f"{HEAD_DIR}/parts/{name}.npz"
-        np.savez(tmp / rel, **arrays)
-        parts[name] = rel
-    for rel, src in assets["textures"].items():
-        (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, tmp / rel)
-    skins: dict[str, list[str]] = {}
-    for s in subjects:
-        for bracket, _w in s["skin"]["brackets"]:
-            key = f"{bracket}_{s['skin']['ethnicity']}_{s['skin']['gender']}"
-            if key in skins:
-                continue
-            eth = next(k for k, v in _dataset.SKIN_RACE.items() if v == s["skin"]["ethnicity"])
-            paths = []
-            for variant in (1, 2):
-                src = _dataset.skin_image_path(data, bracket, eth, s["skin"]["gender"], variant)
-                rel = f"{HEAD_DIR}/skins/{key}/{src.name}"
-                if rel not in paths:
-                    (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(src, tmp / rel)
-                    paths.append(rel)
-            skins[key] = paths
-    t0 = __import__("time").perf_counter()
-    table = _expressions.build_expression_table(_mh.get_template(data), assets["head"]["hm08"],
-                                                data_dir=data)
-    _expressions.save_table(tmp / EXPRESSIONS_FILE, table)
-    if progress:
-        progress(f"  expressions: {len(table.names)} on {len(assets['head']['hm08'])} vertices, "
-                 f"{__import__('time').perf_counter() - t0:.1f} s")
-    files = {p.relative_to(tmp).as_posix(): p.stat().st_size
-             for p in sorted(hd.rglob("*")) if p.is_file()}
-    return {"version": _head.ASSET_VERSION, "files": files, "parts": parts, "skins": skins,
-            "info": assets["info"]}
-
-
-def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
-          out: os.PathLike | str | None = None, data: os.PathLike | str | None = None,
-          head: bool = True, progress=None) -> Path:
-    """Make the bundle of a built model directory (``model.fsm``, ``mean_texture.png``,
-    ``dataset/``) into ``out`` (default ``<model_dir>/bundle``), replacing it atomically.
-    ``head``: also build the head assets from the open data ``data`` (default
-    ``$FACESKETCH_DATA``, else ../shared/data)."""
-    model_dir = Path(model_dir)
-    project_data = Path(project_data)
-    out = Path(out) if out else model_dir / SUBDIR
-    subjects_doc = json.loads((model_dir / "dataset" / "subjects.json").read_text())
-    subjects = subjects_doc["subjects"]
-    train = [s for s in subjects if s["split"] == "train"]
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    (tmp / TEXTURE_DIR).mkdir(parents=True)
-    try:
-        shutil.copyfile(model_dir / MODEL_FILE, tmp / MODEL_FILE)
-        shutil.copyfile(model_dir / MEAN_TEXTURE, tmp / MEAN_TEXTURE)
-        for name in TABLES:
-            shutil.copyfile(project_data / name, tmp / name)
-        (tmp / CREDITS).write_text(CREDITS_TEXT, encoding="utf-8")
-        entries = []
-        for s in train:
-            rel = f"{TEXTURE_DIR}/{s['subject_id']}.png"
-            shutil.copyfile(model_dir / "dataset" / s["texture"], tmp / rel)
-            entry = {"subject_id": s["subject_id"], "gender": s["gender"],
-                     "ethnicity": s["ethnicity"], "texture": rel}
-            if "skin" in s and "tone" in s:
-                entry["skin"] = s["skin"]
-                entry["tone"] = s["tone"]
-            entries.append(entry)
-        head_doc = _write_head(tmp, data, train, progress) if head else None
-        files = {p.relative_to(tmp).as_posix(): p.stat().st_size
-                 for p in sorted(tmp.rglob("*")) if p.is_file()
-                 and not p.relative_to(tmp).as_posix().startswith(HEAD_DIR + "/")}
-        doc = {"format": FORMAT, "version": VERSION, "files": files, "subjects": entries,
-               "summary": _summary(subjects),
-               "texture_size": subjects_doc.get("settings", {}).get("texture_size")}
-        if head_doc is not None:
-            doc["head"] = head_doc
-        (tmp / MANIFEST).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        if out.exists():
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old.exists():
-            shutil.rmtree(old)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return model_dir(model)

@@ -23,6 +23,7 @@ from pathlib import Path
 from . import native as _native
 from .paths import data_dir, model_dir
 from . import images as _images
+from . import options
 
 
 class CliError(Exception):
@@ -100,21 +101,24 @@ def _print_summary(info: dict) -> None:
 
 
 def cmd_build_model(args) -> int:
-    from . import dataset
+    from ..building import dataset
 
-    settings = dataset.BuildSettings()
+    try:
+        settings = dataset.config(args.config)
+    except ValueError as exc:
+        raise CliError(f"--config: {exc}") from None
     if args.texture_size:
         settings.texture_size = args.texture_size
     out = model_dir(args.out)
     say = None if args.quiet else print
     if args.bundle_only:
-        from . import bundle as _bundle
+        from ..building import bundle_writer
         from .paths import project_data_dir
 
         if not (out / "model.fsm").is_file() or not (out / "dataset" / "subjects.json").is_file():
             raise CliError(f"{out}: no built model to make a bundle of (run build-model first)")
         try:
-            _bundle.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
+            bundle_writer.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
         except FileNotFoundError as exc:
             raise CliError(str(exc)) from exc
         if not args.quiet:
@@ -125,46 +129,16 @@ def cmd_build_model(args) -> int:
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
     if not args.no_detector:
+        from ..building.detector_training import build_detector
+
         build_detector(out, blender=args.blender, jobs=args.jobs, progress=say)
-    from . import bundle as _bundle
+    from ..building import bundle_writer
     from .paths import project_data_dir
 
-    _bundle.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
+    bundle_writer.write(out, project_data_dir(), data=data_dir(args.data), progress=say)
     if not args.quiet:
         _print_summary(model_summary(str(out)))
     return 0
-
-
-#: Training renders per subject (each with its own style).
-DETECTOR_VARIANTS = 2
-
-
-def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progress=print) -> bool:
-    """Render the training sketches (Blender, cached) and store the trained landmark detector in
-    the model file. Without Blender the model stays detector-less (a warning; detect refuses)."""
-    from . import detect, sketches
-
-    try:
-        blender_exe = sketches.find_blender(blender)
-    except FileNotFoundError as exc:
-        print(f"facesketch: warning: {exc}; the model has no landmark detector "
-              "(tools/facesketch detect and the add-on's Detect will refuse)", file=sys.stderr)
-        return False
-    t0 = time.perf_counter()
-    sketch_dir = out / "sketches" / "train"
-    manifest = sketches.render_sketch_set(out, "train", sketch_dir, variants=DETECTOR_VARIANTS,
-                                          seed=0, blender=blender_exe, jobs=jobs,
-                                          progress=progress)
-    t1 = time.perf_counter()
-    asm = detect.train(detect.training_examples(sketch_dir), progress=progress)
-    detect.add_to_model(out / "model.fsm", asm,
-                        {"sketch_set": str(sketch_dir), "sketch_set_key": manifest["key"],
-                         "render_s": round(t1 - t0, 1),
-                         "train_s": round(time.perf_counter() - t1, 1)})
-    if progress:
-        progress(f"  detector: sketches {t1 - t0:.1f} s, training "
-                 f"{time.perf_counter() - t1:.1f} s -> {out / 'model.fsm'}")
-    return True
 
 
 def cmd_detect(args) -> int:
@@ -199,7 +173,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
+    from ..evaluation import bench
 
     if args.cold:
         r = bench.cold(repeat=args.repeat if args.repeat != 15 else 7, model=args.model)
@@ -241,11 +215,12 @@ def _write_outputs(out: Path, files: dict, inputs=()) -> None:
 
 def _prepare(args):
     """Settings, model and cartoon of a reconstruct / reconstruct-batch command line."""
-    from . import cartoon, reconstruct, texture
+    from . import reconstruct
 
     settings = reconstruct.Settings(gender=args.gender, ethnicity=args.ethnicity,
                                     skin_tone=args.skin_tone, method=args.method,
-                                    projection=args.projection)
+                                    projection=args.projection, ipd_mm=args.ipd_mm,
+                                    face_width_mm=args.face_width_mm)
     settings.validate()
     from . import head as _head
 
@@ -253,21 +228,49 @@ def _prepare(args):
         _head.validate_options(args.output, args.iris, args.eyebrows)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    if not 16 <= args.texture_size <= texture.MAX_SIZE:
-        raise CliError(f"--texture-size must be 16..{texture.MAX_SIZE}, got {args.texture_size}")
-    if args.cartoon_mode not in cartoon.MODES:
-        raise CliError(f"unknown --cartoon-mode {args.cartoon_mode!r} (expected surface-only or blend)")
-    if args.cartoon_color not in cartoon.COLORS:
-        raise CliError(f"unknown --cartoon-color {args.cartoon_color!r} (expected rgb or hsv)")
-    if not 0.0 <= args.cartoon_weight <= 1.0:
-        raise CliError(f"--cartoon-weight must be in [0, 1], got {args.cartoon_weight}")
-    if not args.cartoon and (args.cartoon_mode != "blend" or args.cartoon_color != "hsv"
-                             or args.cartoon_weight != 0.5):
+    try:
+        options.TEXTURE_SIZE.check(args.texture_size)
+    except ValueError as exc:
+        raise CliError(f"--texture-size: {exc}") from None
+    _cartoon_weights(args)
+    # the cartoon options default to None on the command line: given or not, never guessed
+    if not args.cartoon and (args.cartoon_mode is not None or args.cartoon_color is not None
+                             or args.cartoon_weight is not None):
         raise CliError("--cartoon-mode, --cartoon-weight and --cartoon-color need --cartoon CSFACE")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"{out}: --out exists and is not a directory")
     return settings, out
+
+
+def _cartoon_weights(args) -> list:
+    """One weight per --cartoon (repeated --cartoon: one --cartoon-weight each, in order; one
+    --cartoon: its weight, default 0.5), checked: each in [0, 1], summing to at most 1."""
+    faces = args.cartoon or []
+    weights = list(args.cartoon_weight or [])
+    if len(faces) <= 1:
+        if len(weights) > 1:
+            raise CliError(f"--cartoon-weight given {len(weights)} times for one --cartoon")
+        weights = weights or [options.CARTOON_WEIGHT.default]
+    elif len(weights) != len(faces):
+        raise CliError(f"{len(faces)} --cartoon CS-faces need one --cartoon-weight each, "
+                       f"got {len(weights)}")
+    try:
+        return options.check_weights(weights)
+    except ValueError as exc:
+        raise CliError(f"--cartoon-weight: {exc}") from None
+
+
+def _cartoon_request(args, cs):
+    """The pipeline.Cartoon of the command line (``cs``: the loaded CS-faces, or None)."""
+    from . import pipeline
+
+    if not cs:
+        return None
+    weights = _cartoon_weights(args)
+    face = cs[0] if len(cs) == 1 else list(zip(cs, weights))
+    return pipeline.Cartoon(face, args.cartoon_mode or options.CARTOON_MODE.default, weights[0],
+                            args.cartoon_color or options.CARTOON_COLOR.default)
 
 
 def _load(args, settings):
@@ -282,7 +285,7 @@ def _load(args, settings):
                                         vertex_pca=args.method == "linear", detector=True)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
-    cs = cartoon.load_cs_face(args.cartoon, rec.triangles, rec.fs) if args.cartoon else None
+    cs = [cartoon.load_cs_face(c, rec.triangles, rec.fs) for c in args.cartoon or []] or None
     return rec, cs
 
 
@@ -297,8 +300,8 @@ def cmd_reconstruct(args) -> int:
     request = pipeline.Request(
         landmarks=lf, settings=settings,
         texture_size=None if args.no_texture else args.texture_size,
-        cartoon=pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
-        if cs is not None else None, output=args.output, iris=args.iris, eyebrows=args.eyebrows)
+        cartoon=_cartoon_request(args, cs), output=args.output, iris=args.iris,
+        eyebrows=args.eyebrows)
     from . import bundle as _bundle
 
     try:
@@ -328,7 +331,7 @@ def cmd_reconstruct(args) -> int:
         Path(path).write_text(reconstruct.dumps(report_doc), encoding="utf-8")
 
     files["report.json"] = write_report
-    _write_outputs(out, files, inputs=[args.landmarks, args.cartoon])
+    _write_outputs(out, files, inputs=[args.landmarks, *(args.cartoon or [])])
     return 0
 
 
@@ -347,8 +350,7 @@ def cmd_reconstruct_batch(args) -> int:
         raise CliError(f"--jobs must be at least 1, got {args.jobs}")
     rec, cs = _load(args, settings)
     job = batch.Job(settings, None if args.no_texture else args.texture_size,
-                    pipeline.Cartoon(cs, args.cartoon_mode, args.cartoon_weight, args.cartoon_color)
-                    if cs is not None else None, output=args.output, iris=args.iris,
+                    _cartoon_request(args, cs), output=args.output, iris=args.iris,
                     eyebrows=args.eyebrows)
     report = batch.run(rec, job, inputs, out, jobs=args.jobs, progress=not args.quiet)
     for r in report["items"]:
@@ -379,12 +381,19 @@ def process_stats() -> dict:
 
 
 def cmd_evaluate(args) -> int:
-    from . import evaluate
+    from ..evaluation import evaluate
     from .paths import REPO_DIR
 
     out = Path(args.out) if args.out else REPO_DIR / "build" / "evaluation"
+    if args.skin_tones:
+        from ..evaluation import skin_tones
+
+        skin_tones.evaluate(model=args.model, out=out,
+                            figure=None if args.no_figures else REPO_DIR / "docs" / "skin_tones.png")
+        return 0
     if args.detector:
-        from . import detect, detect_eval
+        from . import detect
+        from ..evaluation import detect_eval
 
         if args.subjects is not None or args.quick:
             raise CliError("--detector evaluates all held-out sketches: drop --subjects/--quick")
@@ -412,7 +421,7 @@ def cmd_evaluate(args) -> int:
 
 def cmd_package_addon(args) -> int:
     from . import bundle as _bundle
-    from . import package
+    from ..building import package
 
     say = None if args.quiet else print
     try:
@@ -426,7 +435,7 @@ def cmd_package_addon(args) -> int:
 
 
 def cmd_package_wheels(args) -> int:
-    from . import package
+    from ..building import package
 
     try:
         wheels = package.build_wheels(args.out, build_dir=args.build_dir)
@@ -437,26 +446,30 @@ def cmd_package_wheels(args) -> int:
     return 0
 
 
+def cmd_make_cs_face(args) -> int:
+    from . import wrap
+
+    return wrap.cli(args)
+
+
 def _reconstruct_options(r) -> None:
     """The options reconstruct and reconstruct-batch share (INTERFACE.md's words)."""
     r.add_argument("--model", help="model bundle or model directory (default build/model)")
-    r.add_argument("--gender", default="female", help="female|male (default female)")
-    r.add_argument("--ethnicity", default="european", help="european|african|asian (default european)")
-    r.add_argument("--skin-tone", type=int, default=0, help="skin-tone base 0..9 (default 0, the lightest)")
-    r.add_argument("--method", default="meshik", help="meshik|rbf|linear|mean (default meshik, the paper's)")
-    r.add_argument("--projection", default=None, help="perspective|parallel (default: the file's camera)")
+    o = options
+    for opt in (o.GENDER, o.ETHNICITY, o.SKIN_TONE, o.METHOD, o.PROJECTION, o.IPD_MM,
+                o.FACE_WIDTH_MM):
+        r.add_argument(f"--{opt.name}", **opt.cli())
     r.add_argument("--no-texture", action="store_true", help="write no texture and no material")
-    r.add_argument("--texture-size", type=int, default=1024, help="texture width = height (1024)")
-    r.add_argument("--cartoon", default=None, metavar="CSFACE",
-                   help="a CS-face OBJ on the template topology (texture beside it)")
-    r.add_argument("--cartoon-mode", default="blend", help="surface-only|blend (blend)")
-    r.add_argument("--cartoon-weight", type=float, default=0.5, help="0 = human .. 1 = cartoon (0.5)")
-    r.add_argument("--cartoon-color", default="hsv", help="rgb|hsv (hsv keeps the CS-face hue)")
-    r.add_argument("--output", default="face",
-                   help="face|head (head: also head.obj + texture, parts/, expressions.npz)")
-    r.add_argument("--iris", default="brown", help="head: iris texture (blue, bluegreen, brown, "
-                   "brownlight, deepblue, green, grey, ice, lightblue; brown)")
-    r.add_argument("--eyebrows", default="001", help="head: eyebrow style 001|006|010 (001)")
+    r.add_argument("--texture-size", **o.TEXTURE_SIZE.cli())
+    r.add_argument("--cartoon", default=None, metavar="CSFACE", action="append",
+                   help="a CS-face OBJ on the template topology (texture beside it); repeat "
+                        "it to blend several, with one --cartoon-weight each (sum <= 1)")
+    r.add_argument("--cartoon-mode", **{**o.CARTOON_MODE.cli(), "default": None})
+    r.add_argument("--cartoon-weight", type=float, default=None, action="append",
+                   help="0 = human .. 1 = cartoon (0.5); once per --cartoon")
+    r.add_argument("--cartoon-color", **{**o.CARTOON_COLOR.cli(), "default": None})
+    for opt in (o.OUTPUT, o.IRIS, o.EYEBROWS):
+        r.add_argument(f"--{opt.name}", **opt.cli())
 
 
 class _Parser(argparse.ArgumentParser):
@@ -474,6 +487,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--data", help="open data directory (default $FACESKETCH_DATA, else ../shared/data)")
     b.add_argument("--out", help="output directory (default $FACESKETCH_MODEL, else build/model)")
     b.add_argument("--texture-size", type=int, default=0, help="dataset texture size (512)")
+    b.add_argument("--config", default="paper", metavar="paper|wide",
+                   help="training population: paper (the paper's 100 subjects, the default) or "
+                        "wide (600 wider faces; README, Issue 14)")
     b.add_argument("--quiet", action="store_true", help="print nothing")
     b.add_argument("--no-detector", action="store_true",
                    help="skip the landmark detector (its training sketches need Blender)")
@@ -525,12 +541,27 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--subjects", type=int, default=None, help="first N held-out subjects (30)")
     ev.add_argument("--quick", action="store_true", help="5 subjects, 1 px noise only, no figures")
     ev.add_argument("--detector", action="store_true",
-                    help="evaluate the landmark detector on the held-out sketches instead "
-                         "(renders them with Blender on first use)")
+                    help="evaluate the landmark detector on the held-out sketches instead: the "
+                         "in-style set and the style-shifted ones (creases, thick, broken, hair, "
+                         "scan), per set and region (renders them with Blender on first use)")
+    ev.add_argument("--skin-tones", action="store_true",
+                    help="check that every skin-tone swatch sets the skin: the forehead median's "
+                         "CIEDE2000 to the swatch for all gender x ethnicity x tone "
+                         "(figure docs/skin_tones.png unless --no-figures)")
     ev.add_argument("--blender", help="Blender executable for --detector")
-    ev.add_argument("--no-figures", action="store_true", help="with --detector: no figure")
+    ev.add_argument("--no-figures", action="store_true",
+                    help="with --detector or --skin-tones: no figure")
     ev.set_defaults(func=cmd_evaluate)
     # ---- end evaluate
+    mc = sub.add_parser("make-cs-face", help="wrap any face/head mesh (OBJ, glTF) as a CS-face")
+    mc.add_argument("mesh", help="the character mesh (.obj, .gltf, .glb; mm, +Y up, face toward +Z)")
+    mc.add_argument("--out", required=True, help="output folder (face.obj, texture.png, fit.json)")
+    mc.add_argument("--landmarks", help="83 landmarks on the mesh instead of detecting them: a "
+                                        "3D landmark JSON, or a wrap's edited front_landmarks.json")
+    mc.add_argument("--texture-size", type=int, default=512, help="texture side in pixels (512)")
+    mc.add_argument("--model", help="model directory or file (default build/model)")
+    mc.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    mc.set_defaults(func=cmd_make_cs_face)
     pa = sub.add_parser("package-addon", help="build the Blender extension zip (wheels + model)")
     pa.add_argument("--out", required=True, help="the .zip to write")
     pa.add_argument("--model", help="model bundle to ship (default: build/model/bundle)")

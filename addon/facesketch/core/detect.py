@@ -3,8 +3,9 @@
 The detector is the native ``LandmarkDetector`` (C++): a Procrustes-aligned PCA shape model of
 the 83 points, normalised gradient-profile models along the contour normals at 3 resolutions,
 search from coarse to fine with the shape held within ±3σ, initialised from the extent of the
-ink (or from initial points, e.g. the user's empties). It is trained here, from sketches the
-project renders itself (:mod:`.sketches`), and stored in the model file (section ``detector.``,
+ink (or from initial points, e.g. the user's empties). It is trained at model-build time
+(:mod:`facesketch.building.detector_training`), from sketches the project renders itself
+(:mod:`facesketch.building.sketches`), and stored in the model file (section ``detector.``,
 versioned with it).
 
 Output: a landmark file (INTERFACE.md) without a camera (the README's defaults apply) plus a
@@ -15,7 +16,6 @@ adjust the points) but flagged; a picture that is not a line drawing at all is r
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -24,12 +24,25 @@ import numpy as np
 
 from . import landmark_file as _lf
 from . import native as _native
+from . import options as _options
 from . import bundle as _bundle
 from . import images as _images
 
-#: Detection refuses images smaller or larger than this (pixels per side); see the README.
-MIN_SIDE = 64
-MAX_SIDE = 8192
+
+
+def image_sides() -> tuple[int, int]:
+    """(min, max) pixels per side that detection accepts (see the README): the C++ core's
+    kMinDetectImageSide and kMaxDetectImageSide, read from the compiled module."""
+    return _options.native_limits()["detect_image_side"]
+
+
+def __getattr__(name):
+    """``MIN_SIDE`` and ``MAX_SIDE`` (image_sides), read from the core on first use."""
+    if name in ("MIN_SIDE", "MAX_SIDE"):
+        return image_sides()[name == "MAX_SIDE"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: Below this confidence the result carries ``"low_confidence": true``.
 LOW_CONFIDENCE = 0.75
 #: Files larger than this are refused before decoding (a sketch PNG is far smaller).
@@ -38,58 +51,6 @@ MAX_FILE_BYTES = 256 * 1024 * 1024
 
 class DetectorMissing(RuntimeError):
     """The model file carries no trained detector."""
-
-
-# ------------------------------------------------------------------------------- training
-def training_examples(manifest_dir: os.PathLike | str) -> list[tuple[Path, np.ndarray]]:
-    """(image path, 83 by 2 true points) of every item of a rendered sketch set."""
-    from . import sketches as _sk
-
-    d = Path(manifest_dir)
-    manifest = _sk.load_sketch_set(d)
-    out = []
-    for item in manifest["items"]:
-        lf = _lf.read(d / item["landmarks"])
-        if lf.placed != len(lf.points):
-            raise ValueError(f"{d / item['landmarks']}: a training file must place all points")
-        out.append((d / item["image"], np.asarray(lf.points, float)))
-    return out
-
-
-def train(examples: list[tuple[Path, np.ndarray]], options: dict | None = None,
-          progress=None):
-    """Train the native ActiveShapeModel on (image, points) pairs."""
-    fs = _native.load()
-    o = fs.ActiveShapeModelOptions()
-    for k, v in (options or {}).items():
-        if not hasattr(o, k):
-            raise ValueError(f"unknown detector option {k!r}")
-        setattr(o, k, v)
-    trainer = fs.ActiveShapeModelTrainer(fs.landmark_contour_neighbours_83(), o)
-    t0 = time.perf_counter()
-    for n, (img, pts) in enumerate(examples):
-        trainer.add(_images.read_image(img), np.ascontiguousarray(pts, float))
-        if progress and (n + 1) % 50 == 0:
-            progress(f"  detector: {n + 1}/{len(examples)} training sketches")
-    asm = trainer.finish()
-    if progress:
-        progress(f"  detector: ASM from {trainer.size} sketches, {asm.shape.num_components} shape "
-                 f"modes ({100 * asm.shape.explained_variance:.1f}%), "
-                 f"{time.perf_counter() - t0:.1f} s")
-    return asm
-
-
-def add_to_model(model_path: os.PathLike | str, asm, info: dict | None = None) -> None:
-    """Store the detector in the model file (rewritten atomically)."""
-    fs = _native.load()
-    m = fs.load_statistical_model(str(model_path))
-    m.detector = asm
-    meta = json.loads(m.metadata_json or "{}")
-    meta["detector"] = dict(info or {}, training_images=int(asm.num_training_images),
-                            shape_modes=int(asm.shape.num_components),
-                            format_version=int(fs.DETECTOR_FORMAT_VERSION))
-    m.metadata_json = json.dumps(meta)
-    m.save(str(model_path))
 
 
 # ------------------------------------------------------------------------------- detection
@@ -166,8 +127,22 @@ class Detector:
             kwargs.update(initial=np.ascontiguousarray(np.nan_to_num(init)),
                           observed=[bool(o) for o in obs])
         t1 = time.perf_counter()
+        start = "points" if initial is not None else "ink"
         try:
             r = self.native.detect(img, **kwargs)
+            if r.low_confidence and initial is None:
+                # a doubtful result from the ink box: try again on the picture with its paper
+                # flattened (toned paper, shading and scan gradients no longer count as ink,
+                # so the ink box is the drawing's), keep the more confident result
+                flat = flatten_paper(img)
+                r2 = None
+                if flat is not None:  # None: the paper is white already, nothing would change
+                    try:
+                        r2 = self.native.detect(flat, **kwargs)
+                    except ValueError:  # e.g. nothing left that reads as ink
+                        pass
+                if r2 is not None and r2.confidence > r.confidence + 1e-9:
+                    r, start = r2, "ink (flattened paper)"
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
         t2 = time.perf_counter()
@@ -182,17 +157,59 @@ class Detector:
                     "method": "asm",
                     "confidence": round(float(r.confidence), 4),
                     "low_confidence": bool(r.low_confidence),
-                    "initialisation": "points" if initial is not None else "ink",
+                    "initialisation": start,
                     "iterations": [int(i) for i in r.iterations],
                     "ink_box": [round(float(v), 1) for v in r.ink_box],
                     "timings_ms": {"read": 0.0, "search": search, "total": search}}}
 
 
+#: Paper at least this light everywhere counts as white (flatten_paper returns None).
+FLAT_PAPER = 0.97
+
+
+def flatten_paper(img: np.ndarray, blocks: int = 32) -> np.ndarray:
+    """The luminance of an H x W [x C] picture (0..1; alpha over white) divided by its paper:
+    the 90th percentile of each of about ``blocks`` x ``blocks`` tiles (a tile is mostly paper
+    in a line drawing), the largest of each tile's 3 x 3 neighbours (a tile full of lines
+    borrows its neighbours' paper), bilinearly interpolated between the tile centres. Returns
+    an H x W float32 image in which the paper is 1 wherever its tone or lighting varies, or
+    None when the paper is white already (every tile's paper ≥ FLAT_PAPER)."""
+    a = np.asarray(img, np.float32)
+    if a.ndim == 3:
+        c = a.shape[2]
+        lum = (a[..., 0] if c < 3 else
+               0.2126 * a[..., 0] + 0.7152 * a[..., 1] + 0.0722 * a[..., 2])
+        if c in (2, 4):
+            al = np.clip(a[..., c - 1], 0, 1)
+            lum = al * lum + (1 - al)
+    else:
+        lum = a
+    lum = np.nan_to_num(lum, nan=1.0)
+    h, w = lum.shape
+    t = max(4, int(np.ceil(max(h, w) / blocks)))
+    ny, nx = -(-h // t), -(-w // t)
+    pad = np.pad(lum, ((0, ny * t - h), (0, nx * t - w)), mode="edge")
+    tiles = pad.reshape(ny, t, nx, t).transpose(0, 2, 1, 3).reshape(ny, nx, t * t)
+    paper = np.percentile(tiles, 90, axis=2)
+    q = np.pad(paper, 1, mode="edge")
+    paper = np.max([q[i:i + ny, j:j + nx] for i in range(3) for j in range(3)], axis=0)
+    if paper.min() >= FLAT_PAPER:
+        return None
+    cy = (np.arange(ny) + 0.5) * t
+    cx = (np.arange(nx) + 0.5) * t
+    y = np.arange(h) + 0.5
+    x = np.arange(w) + 0.5
+    rows = np.stack([np.interp(y, cy, paper[:, j]) for j in range(nx)], axis=1)  # h by nx
+    bg = np.stack([np.interp(x, cx, rows[i]) for i in range(h)], axis=0)
+    return np.clip(lum / np.maximum(bg, 1e-3), 0.0, 1.0).astype(np.float32)
+
+
 def check_size(width: int, height: int, where: str) -> None:
     """Refuse images the detector does not take (ValueError naming ``where``)."""
-    if min(width, height) < MIN_SIDE or max(width, height) > MAX_SIDE:
+    min_side, max_side = image_sides()
+    if min(width, height) < min_side or max(width, height) > max_side:
         raise ValueError(f"{where}: the image is {width}x{height} pixels; detection needs "
-                         f"{MIN_SIDE} to {MAX_SIDE} pixels per side")
+                         f"{min_side} to {max_side} pixels per side")
 
 
 def write(doc: dict, out: os.PathLike | str, inputs=()) -> Path:

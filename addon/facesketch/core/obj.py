@@ -103,21 +103,16 @@ def write_mtl(path: os.PathLike | str, texture_name: str, material: str = "faces
 MAX_OBJ_BYTES = 64 * 1024 * 1024
 
 
-def read_obj(path: os.PathLike | str, max_vertices: int | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Read vertices, triangles (quads and polygons are fanned) and per-vertex UVs.
-
-    UVs are returned per vertex when every vertex uses a single UV index consistently
-    (template-topology files); otherwise None. Files over MAX_OBJ_BYTES are refused, and with
-    ``max_vertices`` the read stops as soon as there are more vertices than that. Raises
-    ValueError naming the file and line."""
-    path = Path(path)
+def _parse_obj(path: Path, max_vertices: int | None):
+    """The OBJ's vertices (#V by 3), UVs (#T by 2), triangles (#F by 3, polygons fanned),
+    triangle UV indices (#F by 3, -1 where a corner has none) and ``mtllib`` names, validated
+    (see read_obj)."""
     if not path.is_file():
         raise ValueError(f"{path}: no such OBJ file")
     size = path.stat().st_size
     if size > MAX_OBJ_BYTES:
         raise ValueError(f"{path}: {size} bytes is too large for a face mesh (at most {MAX_OBJ_BYTES})")
-    verts, uvs, faces, face_uv = [], [], [], []
+    verts, uvs, faces, face_uv, mtllibs = [], [], [], [], []
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
         for ln, line in enumerate(fh, 1):
             parts = line.split()
@@ -145,6 +140,8 @@ def read_obj(path: os.PathLike | str, max_vertices: int | None = None
                     for k in range(1, len(vi) - 1):
                         faces.append([vi[0], vi[k], vi[k + 1]])
                         face_uv.append([ti[0], ti[k], ti[k + 1]])
+                elif parts[0] == "mtllib" and len(parts) > 1:
+                    mtllibs.append(line.split(None, 1)[1].strip())
             except _TooMany:
                 raise ValueError(f"{path}: more than {max_vertices} vertices (stopped reading at "
                                  f"line {ln})") from None
@@ -156,11 +153,26 @@ def read_obj(path: os.PathLike | str, max_vertices: int | None = None
     f = np.asarray(faces, np.int64)
     if v.shape[1] != 3 or f.min() < 0 or f.max() >= len(v):
         raise ValueError(f"{path}: face index out of range")
+    fu = np.asarray(face_uv, np.int64)
+    t = np.asarray(uvs, np.float64).reshape(-1, 2)
+    if fu.max() >= len(t):
+        raise ValueError(f"{path}: texture coordinate index out of range")
+    return v, t, f, fu, mtllibs
+
+
+def read_obj(path: os.PathLike | str, max_vertices: int | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Read vertices, triangles (quads and polygons are fanned) and per-vertex UVs.
+
+    UVs are returned per vertex when every vertex uses a single UV index consistently
+    (template-topology files); otherwise None. Files over MAX_OBJ_BYTES are refused, and with
+    ``max_vertices`` the read stops as soon as there are more vertices than that. Raises
+    ValueError naming the file and line."""
+    path = Path(path)
+    v, t, f, fu, _ = _parse_obj(path, max_vertices)
     per_vertex = None
-    if uvs:
-        fu = np.asarray(face_uv, np.int64)
+    if len(t):
         if fu.min() >= 0:
-            t = np.asarray(uvs, np.float64)
             per_vertex = np.full((len(v), 2), np.nan)
             per_vertex[f.ravel()] = t[fu.ravel()]
             # Consistent only if no vertex got two different UVs.
@@ -171,3 +183,13 @@ def read_obj(path: os.PathLike | str, max_vertices: int | None = None
             if not np.allclose(np.nan_to_num(per_vertex), np.nan_to_num(again)):
                 per_vertex = None
     return v, f, per_vertex
+
+
+def read_obj_corners(path: os.PathLike | str, max_vertices: int | None = None):
+    """Read a mesh of any topology: vertices (#V by 3), triangles (#F by 3, polygons fanned),
+    corner UVs (#F by 3 by 2, None unless every corner has a ``vt``; UV seams are kept) and the
+    ``mtllib`` names. The same validation as read_obj."""
+    path = Path(path)
+    v, t, f, fu, mtllibs = _parse_obj(path, max_vertices)
+    corner_uv = t[fu] if len(t) and fu.min() >= 0 else None
+    return v, f, corner_uv, mtllibs

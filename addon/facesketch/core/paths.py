@@ -28,11 +28,17 @@ def data_dir(explicit: os.PathLike | str | None = None) -> Path:
     return REPO_DIR.parent / "shared" / "data"
 
 
-def model_dir(explicit: os.PathLike | str | None = None) -> Path:
-    """The built model: ``explicit``, else ``$FACESKETCH_MODEL``, else ``build/model``."""
-    if explicit:
-        return Path(explicit)
+def model_dir(explicit: os.PathLike | str | None = None,
+              bundled: os.PathLike | str | None = None) -> Path:
+    """The model (a bundle, or a built model holding one), resolved one way for the command
+    line and the add-on: ``explicit`` (``~`` expanded), else ``bundled`` when it exists (the
+    installed extension's bundle), else ``$FACESKETCH_MODEL``, else ``bundled`` (named in the
+    error) or the checkout's ``build/model``."""
+    if explicit and str(explicit).strip():
+        return Path(os.path.expanduser(str(explicit).strip()))
+    if bundled is not None and Path(bundled).exists():
+        return Path(bundled)
     env = os.environ.get("FACESKETCH_MODEL")
     if env:
         return Path(env)
-    return REPO_DIR / "build" / "model"
+    return Path(bundled) if bundled is not None else REPO_DIR / "build" / "model"

@@ -16,27 +16,39 @@ import numpy as np
 
 from . import images as _images
 from . import landmark_file as _lf
+from . import options as _options
 from . import reconstruct as _reconstruct
 
 
 @dataclass
 class Cartoon:
-    """A cartoon request: a loaded CS-face (cartoon.CsFace), Eq. 5's mode and weight, colour."""
+    """A cartoon request: a loaded CS-face (cartoon.CsFace), Eq. 5's mode and weight, colour.
+    Several CS-faces at once (issue 17): ``cs_face`` a list of (CsFace, weight), the weights
+    summing to at most 1; ``weight`` is then not used (their sum is the blend weight)."""
 
     cs_face: object
-    mode: str = "blend"
-    weight: float = 0.5
-    color: str = "hsv"
+    mode: str = _options.CARTOON_MODE.default
+    weight: float = _options.CARTOON_WEIGHT.default
+    color: str = _options.CARTOON_COLOR.default
+
+    def faces(self) -> list:
+        """The CS-faces and their weights: [(CsFace, weight), ...]."""
+        if isinstance(self.cs_face, (list, tuple)):
+            return list(self.cs_face)
+        return [(self.cs_face, self.weight)]
+
+    def total_weight(self) -> float:
+        return float(sum(w for _cs, w in self.faces()))
 
     def validate(self) -> None:
         from . import cartoon
 
-        if self.mode not in cartoon.MODES:
-            raise ValueError(f"unknown cartoon mode {self.mode!r} (expected surface-only or blend)")
-        if self.color not in cartoon.COLORS:
-            raise ValueError(f"unknown cartoon colour {self.color!r} (expected rgb or hsv)")
-        if isinstance(self.weight, bool) or not 0.0 <= float(self.weight) <= 1.0:
-            raise ValueError(f"cartoon weight must be in [0, 1], got {self.weight!r}")
+        if isinstance(self.cs_face, (list, tuple)):
+            cartoon.check_blend_weights(self.cs_face)
+        else:
+            _options.check_weights([self.weight])
+        _options.CARTOON_MODE.check(self.mode)
+        _options.CARTOON_COLOR.check(self.color)
 
 
 @dataclass
@@ -45,21 +57,19 @@ class Request:
 
     landmarks: _lf.LandmarkFile
     settings: _reconstruct.Settings = field(default_factory=_reconstruct.Settings)
-    texture_size: int | None = 1024  # None: no texture
+    texture_size: int | None = _options.TEXTURE_SIZE.default  # None: no texture
     cartoon: Cartoon | None = None
-    output: str = "face"            # "face" or "head" (INTERFACE.md --output)
-    iris: str = "brown"             # head: the eyes' iris texture (head.IRISES)
-    eyebrows: str = "001"           # head: the eyebrow style 001, 006 or 010
+    output: str = _options.OUTPUT.default      # "face" or "head" (INTERFACE.md --output)
+    iris: str = _options.IRIS.default          # head: the eyes' iris texture (options.IRIS)
+    eyebrows: str = _options.EYEBROWS.default  # head: the eyebrow style 001, 006 or 010
 
     def validate(self) -> None:
-        from . import head, texture
+        from . import head
 
         self.settings.validate()
         head.validate_options(self.output, self.iris, self.eyebrows)
-        s = self.texture_size
-        if s is not None and (isinstance(s, bool) or not isinstance(s, int)
-                              or not 16 <= s <= texture.MAX_SIZE):
-            raise ValueError(f"texture size must be an integer 16..{texture.MAX_SIZE}, got {s!r}")
+        if self.texture_size is not None:
+            _options.TEXTURE_SIZE.check(self.texture_size)
         if self.cartoon is not None:
             self.cartoon.validate()
 
@@ -92,8 +102,8 @@ def run(rec, request: Request) -> Output:
         from . import cartoon as _cartoon
 
         t = time.perf_counter()
-        vertices, cinfo = _cartoon.cartoon_surface(rec, cart.cs_face, result.landmarks3d, cart.mode,
-                                                   cart.weight, settings)
+        vertices, cinfo = _cartoon.blend_surface(rec, cart.faces(), result.landmarks3d, cart.mode,
+                                                 settings)
         cinfo["color"] = cart.color
         report["cartoon"] = cinfo
         timings["cartoon_surface"] = round((time.perf_counter() - t) * 1000.0, 3)
@@ -104,9 +114,13 @@ def run(rec, request: Request) -> Output:
         img, tinfo = synth.synthesize(result.landmarks3d, settings.gender, settings.ethnicity,
                                       settings.skin_tone)
         if cart is not None:
-            img = synth.cartoon_texture(img, cart.cs_face.texture, cart.weight, cart.color)
-            tinfo["cartoon"] = {"base": str(cart.cs_face.texture_path), "color": cart.color,
-                                "human_detail": round(1.0 - cart.weight, 4)}
+            faces = cart.faces()
+            img = synth.cartoon_texture_multi(img, [(cs.texture, w) for cs, w in faces], cart.color)
+            tinfo["cartoon"] = {"base": str(faces[0][0].texture_path), "color": cart.color,
+                                "human_detail": round(1.0 - cart.total_weight(), 4)}
+            if len(faces) > 1:
+                tinfo["cartoon"]["bases"] = [{"base": str(cs.texture_path), "weight": w}
+                                             for cs, w in faces]
         report["texture"] = tinfo
     timings["texture"] = round((time.perf_counter() - t) * 1000.0, 3)
     report["output"] = request.output
@@ -119,7 +133,7 @@ def run(rec, request: Request) -> Output:
         tone = np.asarray(rec.model.skin_tones.means)[settings.skin_tone]
         head_out = _head.make_head(rec, np.asarray(vertices), request.iris, request.eyebrows,
                                    face_texture=img, texture_subject=sub,
-                                   cartoon_weight=cart.weight if cart is not None else None,
+                                   cartoon_weight=cart.total_weight() if cart is not None else None,
                                    skin_rgb=tone, timings=timings)
         timings["head"] = round((time.perf_counter() - t) * 1000.0, 3)
         report["head"] = head_out.report
@@ -154,7 +168,8 @@ def files(out: Output, report_head: dict | None = None) -> dict:
 
 
 def write(out: Output, out_dir: Path | str, report_head: dict | None = None) -> None:
-    """Write the output files into ``out_dir`` (created; every file atomically)."""
-    from . import cli
+    """Write the output files into ``out_dir`` (created; every file atomically, nothing
+    half-written: safeio.write_dir; its OutputError, an OSError, names the file)."""
+    from . import safeio
 
-    cli._write_outputs(Path(out_dir), files(out, report_head))
+    safeio.write_dir(Path(out_dir), files(out, report_head))

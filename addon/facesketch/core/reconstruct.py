@@ -17,14 +17,16 @@ import numpy as np
 from . import landmark_file as _lf
 from . import native as _native
 from . import bundle as _bundle
+from . import options as _options
+from . import known_size as _known_size
 
-GENDERS = ("female", "male")
-ETHNICITIES = ("european", "african", "asian")
-METHODS = ("meshik", "rbf", "linear", "mean")
+#: The option words (registered in options.py).
+GENDERS = _options.GENDER.words
+ETHNICITIES = _options.ETHNICITY.words
+#: ``METHODS`` (the surface methods' words) is read from options.METHOD on every access (a
+#: method registered later is included): see ``__getattr__`` below.
 #: Gender x ethnicity groups with fewer training subjects use the overall deformation model.
 MIN_GROUP_SIZE = 8
-#: Landmark noise variance (mm^2) of the linear baseline's MAP fit.
-LINEAR_NOISE_MM2 = 1.0
 
 
 @dataclass
@@ -36,20 +38,19 @@ class Settings:
     skin_tone: int = 0
     method: str = "meshik"
     projection: str | None = None  # None: the file's camera model
+    ipd_mm: float | None = None          # a known interpupillary distance (known_size.py)
+    face_width_mm: float | None = None   # a known face width (known_size.py)
 
     def validate(self) -> None:
-        if self.gender not in GENDERS:
-            raise ValueError(f"unknown gender {self.gender!r} (expected {' or '.join(GENDERS)})")
-        if self.ethnicity not in ETHNICITIES:
-            raise ValueError(f"unknown ethnicity {self.ethnicity!r} "
-                             f"(expected {', '.join(ETHNICITIES)})")
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r} (expected {', '.join(METHODS)})")
-        if self.projection not in (None,) + _lf.PROJECTIONS:
-            raise ValueError(f"unknown projection {self.projection!r} (expected perspective or parallel)")
-        if isinstance(self.skin_tone, bool) or not isinstance(self.skin_tone, int) \
-                or not 0 <= self.skin_tone <= 9:
-            raise ValueError(f"skin tone must be an integer 0..9, got {self.skin_tone!r}")
+        for opt, v in ((_options.IPD_MM, self.ipd_mm), (_options.FACE_WIDTH_MM, self.face_width_mm)):
+            if v is not None:
+                opt.check(v)
+        _options.GENDER.check(self.gender)
+        _options.ETHNICITY.check(self.ethnicity)
+        _options.METHOD.check(self.method)
+        if self.projection is not None:
+            _options.PROJECTION.check(self.projection)
+        _options.SKIN_TONE.check(self.skin_tone)
 
     @property
     def group(self) -> str:
@@ -126,6 +127,20 @@ class Reconstructor:
         return self.estimator.estimate(pts, [bool(o) for o in lf.observed], self.camera(lf, projection),
                                        prior_mean=self.landmark_prior_mean(settings))
 
+    def sized_landmarks3d(self, lf: _lf.LandmarkFile, settings: Settings):
+        """:meth:`landmarks3d` with the user's known size applied (:mod:`.known_size`): the
+        estimate, its landmarks (#83 by 3 mm), the camera centre (3, mm, moved with the scale),
+        the scale factor k (1 without a known size; a parallel scale becomes scale / k) and the
+        report's ``known_size`` entry (None without a known size)."""
+        est = self.landmarks3d(lf, settings.projection, settings)
+        lm3, k, m, size_info = _known_size.apply(np.asarray(est.landmarks),
+                                                 list(self.model.landmark_names),
+                                                 settings.ipd_mm, settings.face_width_mm)
+        centre = np.asarray(est.camera_centre)
+        if size_info is not None:
+            centre = m + k * (centre - m)
+        return est, lm3, centre, k, size_info
+
     # ---- surfaces (section 6.1 and the baselines)
     def group_for(self, settings: Settings) -> tuple[str, bool]:
         g = self._groups.get(settings.group)
@@ -159,30 +174,10 @@ class Reconstructor:
         return self._examples[group]
 
     def surface(self, landmarks: np.ndarray, method: str, settings: Settings) -> tuple[np.ndarray, dict]:
-        fs = self.fs
+        """The surface of ``method`` (a registered options.METHOD choice, :mod:`.surfaces`)
+        for the 3D landmarks (#83 by 3 mm): #V by 3 mm and the report's ``surface`` dict."""
         info: dict = {"method": method}
-        if method == "meshik":
-            group, fallback = self.group_for(settings)
-            r = self.solver.solve(self.examples(group), landmarks)
-            info.update(group=group, group_fallback=fallback, iterations=r.iterations,
-                        converged=r.converged, landmark_rms_mm=round(r.landmark_rms_mm, 4),
-                        energy=[round(e, 4) for e in r.energy],
-                        eigen_surfaces=self.examples(group).count)
-            return np.asarray(r.vertices), info
-        if method == "linear":
-            v = fs.linear_landmark_fit(self.vertex_pca(), self.landmark_vertices, landmarks,
-                                       LINEAR_NOISE_MM2)
-            info["vertex_pca_components"] = self.vertex_pca().num_components
-            return np.asarray(v), info
-        # mean and rbf start from the mean face similarity-aligned to the landmarks.
-        t = fs.similarity_transform(self.mean[self.landmark_vertices], landmarks, True)
-        aligned = np.asarray(t.apply(self.mean))
-        info["similarity_scale"] = round(t.scale, 5)
-        if method == "mean":
-            return aligned, info
-        v = fs.rbf_deformation(aligned, aligned[self.landmark_vertices], landmarks)
-        info["kernel"] = "biharmonic r, affine term"
-        return np.asarray(v), info
+        return _options.METHOD.function(method)(self, landmarks, settings, info), info
 
     def texture_synthesizer(self, size: int):
         """The (cached) texture synthesizer for one texture size."""
@@ -199,13 +194,12 @@ class Reconstructor:
         settings.validate()
         timings = {}
         t0 = time.perf_counter()
-        est = self.landmarks3d(lf, settings.projection, settings)
+        est, lm3, centre, k, size_info = self.sized_landmarks3d(lf, settings)
         t1 = time.perf_counter()
         timings["landmarks3d"] = round((t1 - t0) * 1000.0, 3)
-        lm3 = np.asarray(est.landmarks)
+        projection = settings.projection or lf.projection
         verts, sinfo = self.surface(lm3, settings.method, settings)
         timings["surface"] = round((time.perf_counter() - t1) * 1000.0, 3)
-        projection = settings.projection or lf.projection
         report = {
             "settings": {"gender": settings.gender, "ethnicity": settings.ethnicity,
                          "skin_tone": settings.skin_tone, "method": settings.method,
@@ -218,11 +212,13 @@ class Reconstructor:
                 "camera_from_file": lf.camera_in_file, "projection": projection,
                 "focal_length_px": round(lf.focal_length_px, 3) if projection == "perspective" else None,
                 "principal_point": list(lf.principal_point),
-                "camera_centre_mm": [round(float(c), 3) for c in est.camera_centre],
-                "parallel_scale_px_per_mm": round(est.parallel_scale, 6) if projection == "parallel" else None,
+                "camera_centre_mm": [round(float(c), 3) for c in centre],
+                "parallel_scale_px_per_mm": round(est.parallel_scale / k, 6) if projection == "parallel" else None,
             },
             "surface": sinfo,
         }
+        if size_info is not None:
+            report["known_size"] = size_info
         return Result(landmarks3d=lm3, vertices=verts, report=report, timings_ms=timings)
 
 
@@ -246,3 +242,10 @@ def _dumps(value, pad: str) -> str:
     inner = pad + " "
     items = [f"{inner}{json.dumps(str(k))}: {_dumps(v, inner)}" for k, v in value.items()]
     return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+
+
+def __getattr__(name):
+    """``reconstruct.METHODS``: the registered surface methods now (options.METHOD.words)."""
+    if name == "METHODS":
+        return _options.METHOD.words
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

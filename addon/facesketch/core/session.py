@@ -75,12 +75,14 @@ class TextureJob:
         return (self.finished or time.perf_counter()) - self.started
 
 
-def texture_key(size: int, regions: dict) -> tuple:
-    """What a synthesised human texture depends on: its size and the subject chosen per region
-    (``TextureSynthesizer.search``'s best, or a synthesis report's ``regions``). Equal keys give
+def texture_key(size: int, regions: dict, skin_tone: int) -> tuple:
+    """What a synthesised human texture depends on: its size, the subject chosen per region
+    (``TextureSynthesizer.search``'s best, or a synthesis report's ``regions``) and the skin
+    tone (the swatch the texture is moved onto, skin_tone.transfer_tone). Equal keys give
     identical textures."""
-    return (int(size),) + tuple(sorted((r, int(v[0]["subject"] if isinstance(v, list) else
-                                            v["subject"])) for r, v in regions.items()))
+    return ((int(size),) + tuple(sorted((r, int(v[0]["subject"] if isinstance(v, list) else
+                                             v["subject"])) for r, v in regions.items()))
+            + (("skin_tone", int(skin_tone)),))
 
 
 class Session:
@@ -135,13 +137,6 @@ class Session:
         f = bl.check_model_dir(model_dir).model_file.resolve()
         st = f.stat()
         return (f, st.st_size, st.st_mtime_ns)
-
-    def is_loaded(self, model_dir) -> bool:
-        try:
-            key = self._model_key(model_dir)
-        except (OSError, ValueError):
-            return False
-        return self._rec is not None and self._rec_file == key
 
     def loaded(self, model_dir):
         """The cached Reconstructor if it was loaded from ``model_dir`` and its model file is
@@ -211,12 +206,11 @@ class Session:
     # ---- solving
     def solve(self, rec, lf: _lf.LandmarkFile, settings, cartoon=None) -> Solve:
         """Landmarks -> 3D landmarks -> surface (and the cartoon surface when ``cartoon`` is
-        (CsFace, mode, weight))."""
+        (CsFace, mode, weight), or ([(CsFace, weight), ...], mode, None) for several)."""
         from . import cartoon as _cartoon
 
         t0 = time.perf_counter()
-        est = rec.landmarks3d(lf, settings.projection, settings)
-        lm3 = np.asarray(est.landmarks)
+        est, lm3, _centre, _k, _size = rec.sized_landmarks3d(lf, settings)
         t1 = time.perf_counter()
         verts, info = rec.surface(lm3, settings.method, settings)
         t2 = time.perf_counter()
@@ -225,7 +219,10 @@ class Session:
                 "reprojection_rms_px": float(est.reprojection_rms_px)}
         if cartoon is not None:
             cs, mode, weight = cartoon
-            verts, cinfo = _cartoon.cartoon_surface(rec, cs, lm3, mode, weight, settings)
+            if isinstance(cs, (list, tuple)):  # several CS-faces: (CsFace, weight) pairs
+                verts, cinfo = _cartoon.blend_surface(rec, cs, lm3, mode, settings)
+            else:
+                verts, cinfo = _cartoon.cartoon_surface(rec, cs, lm3, mode, weight, settings)
             info["cartoon"] = cinfo
             timings["cartoon"] = (time.perf_counter() - t2) * 1e3
         s = Solve(lm3, np.asarray(verts), timings, info)

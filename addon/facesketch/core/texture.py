@@ -18,6 +18,8 @@ human texture is transferred onto it by its gradients, the guidance field being
 grad(CS) + (1 - w) grad(human - mean) (w: the cartoon weight, 1 = pure cartoon; the human
 texture's own gradients enter through human - mean), solved with the CS texture fixed on a
 3-texel border of the layout. In HSV mode only S and V are transferred; H stays the CS-face's.
+Several CS-faces (issue 17, ``cartoon_texture_multi``): the base is the weighted mean of their
+textures and the human detail enters with 1 - (sum of the weights).
 """
 
 from __future__ import annotations
@@ -28,7 +30,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from . import images as _images
+from . import options as _options
+from . import skin_tone as _tone
 
 #: How far each region's UV mask extends beyond the convex hull of its landmarks (scale about the
 #: hull's centroid).
@@ -37,8 +42,8 @@ REGION_GROWTH = {"eyes": 1.7, "brows": 1.35, "nose": 1.3, "mouth": 1.35}
 REGION_PARTS = {"eyes": ("eye_left", "eye_right"), "brows": ("brow_left", "brow_right"),
                 "nose": ("nose",), "mouth": ("mouth",)}
 BLEND_ORDER = ("nose", "mouth", "brows", "eyes")
-DEFAULT_SIZE = 1024
-MAX_SIZE = 4096
+DEFAULT_SIZE = _options.TEXTURE_SIZE.default     # options.py: one default and limits
+MAX_SIZE = _options.TEXTURE_SIZE.limits[1]
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -173,8 +178,7 @@ class TextureSynthesizer:
     """Region search (Eq. 6) and Poisson blending for one model; caches textures and masks."""
 
     def __init__(self, rec, size: int = DEFAULT_SIZE):
-        if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= MAX_SIZE:
-            raise ValueError(f"texture size must be an integer 16..{MAX_SIZE}, got {size!r}")
+        _options.TEXTURE_SIZE.check(size)
         self.rec = rec
         self.fs = rec.fs
         self.size = size
@@ -233,6 +237,21 @@ class TextureSynthesizer:
             self._masks[region] = mask & self.layout.interior
         return self._masks[region]
 
+    @functools.cached_property
+    def forehead_mask(self) -> np.ndarray:
+        """Texels of the forehead patch (size by size bool), the patch the skin-tone bases were
+        measured on (skin_tone.forehead_triangles on the mean face)."""
+        rec = self.rec
+        lmv = np.asarray(rec.landmark_vertices)
+        names = list(rec.model.landmark_names)
+        brows = [lmv[i] for i, r in enumerate(self.landmark_region) if r.startswith("brow")]
+        tris = _tone.forehead_triangles(rec.mean, rec.triangles, brows,
+                                        lmv[names.index("eye_left_0")],
+                                        lmv[names.index("eye_right_0")])
+        mask = np.isin(self.layout.triangle, tris) & self.layout.inside
+        mask.setflags(write=False)
+        return mask
+
     # ---- search (Eq. 6)
     def candidates(self, gender: str, ethnicity: str) -> list[int]:
         c = [i for i, s in enumerate(self.train) if s["gender"] == gender and s["ethnicity"] == ethnicity]
@@ -270,8 +289,10 @@ class TextureSynthesizer:
         return out
 
     # ---- synthesis
-    def synthesize(self, landmarks3d: np.ndarray, gender: str, ethnicity: str, skin_tone: int):
-        """The human texture (size by size by 3, 0..1) and the report of the choices."""
+    def blend_regions(self, landmarks3d: np.ndarray, gender: str, ethnicity: str,
+                      skin_tone: int):
+        """Section 7.1 as the paper has it: each region's best subject (Eq. 6) Poisson-blended
+        into the outline's, in BLEND_ORDER. (size by size by 3 float32 0..1, report)."""
         ranking = self.search(landmarks3d, gender, ethnicity, skin_tone)
         best = {r: ranking[r][0] for r in ranking}
         img = self.subject_texture(best["outline"]["subject"]).copy()
@@ -285,6 +306,18 @@ class TextureSynthesizer:
                   "regions": {r: {k: (round(v, 6) if isinstance(v, float) else v)
                                   for k, v in best[r].items()} for r in best},
                   "candidates": len(ranking["outline"])}
+        return img, report
+
+    def synthesize(self, landmarks3d: np.ndarray, gender: str, ethnicity: str, skin_tone: int):
+        """The human texture (size by size by 3, 0..1) and the report of the choices:
+        blend_regions, then the chosen swatch sets the skin (issue 14; skin_tone.transfer_tone
+        moves the forehead onto the skin-tone base)."""
+        img, report = self.blend_regions(landmarks3d, gender, ethnicity, skin_tone)
+        swatch = np.asarray(self.rec.model.skin_tones.means)[skin_tone]
+        img, tone = _tone.transfer_tone(img, self.forehead_mask, self.layout.valid, swatch,
+                                        self.fs)
+        report["method"] += " + skin-tone transfer"
+        report["tone_transfer"] = tone.as_dict()
         return img, report
 
     def _transfer(self, base: np.ndarray, detail: np.ndarray) -> np.ndarray:
@@ -310,11 +343,33 @@ class TextureSynthesizer:
     def cartoon_texture(self, human: np.ndarray, cs_texture: np.ndarray, weight: float,
                         color: str) -> np.ndarray:
         """Section 7.2: human detail (gradients of human and of human − mean) onto the CS-face."""
-        if color not in ("rgb", "hsv"):
-            raise ValueError(f"unknown cartoon colour mode {color!r} (expected rgb or hsv)")
-        if not 0.0 <= weight <= 1.0:
-            raise ValueError(f"cartoon weight must be in [0, 1], got {weight}")
-        cs = self._resize(cs_texture)
+        _options.CARTOON_COLOR.check(color)
+        (weight,) = _options.check_weights([weight])
+        return self._cartoon_on(human, self._resize(cs_texture), weight, color)
+
+    def cartoon_texture_multi(self, human: np.ndarray, textures, color: str) -> np.ndarray:
+        """Several CS-faces (issue 17): ``textures`` a list of (CS texture, weight), the weights
+        summing to W <= 1. The base is the weighted mean of the CS textures (sum_k w_k tex_k / W,
+        in RGB) and the human detail enters with 1 - W, as for one CS-face of weight W; a
+        single texture gives exactly ``cartoon_texture``."""
+        _options.CARTOON_COLOR.check(color)
+        textures = list(textures)
+        if not textures:
+            raise ValueError("a cartoon texture blend needs at least one CS texture")
+        weights = _options.check_weights([w for _t, w in textures])
+        total = sum(weights)
+        if len(textures) == 1:
+            return self.cartoon_texture(human, textures[0][0], weights[0], color)
+        base = None
+        for (tex, _w), w in zip(textures, weights):
+            k = w / total if total > 0.0 else 1.0 / len(textures)
+            t = k * self._resize(tex).astype(np.float32)
+            base = t if base is None else base + t
+        return self._cartoon_on(human, base.astype(np.float32), min(total, 1.0), color)
+
+    def _cartoon_on(self, human: np.ndarray, cs: np.ndarray, weight: float,
+                    color: str) -> np.ndarray:
+        """Section 7.2 onto the CS base ``cs`` (already at this size)."""
         mean = self.mean_texture()
         k = 1.0 - weight
         if color == "rgb":

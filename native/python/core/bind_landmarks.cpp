@@ -14,8 +14,11 @@ namespace {
 using ImageArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
 
 LandmarkDetectorOptions detector_options(int max_iterations, double converged_fraction,
-                                         double low_confidence_threshold) {
+                                         double low_confidence_threshold, bool multi_start,
+                                         bool weighted_fit) {
   LandmarkDetectorOptions o;
+  o.multi_start = multi_start;
+  o.weighted_fit = weighted_fit;
   o.max_iterations_per_level = max_iterations;
   o.converged_fraction = converged_fraction;
   o.low_confidence_threshold = low_confidence_threshold;
@@ -114,22 +117,27 @@ void bind_detector(py::module_& m) {
           [](const LandmarkDetector& d, const ImageArray& image,
              const std::optional<MatrixXdR>& initial,
              const std::optional<std::vector<bool>>& observed, int max_iterations,
-             double converged_fraction, double low_confidence_threshold) {
+             double converged_fraction, double low_confidence_threshold, bool multi_start,
+             bool weighted_fit) {
             Image img = from_numpy(image);
-            const auto o =
-                detector_options(max_iterations, converged_fraction, low_confidence_threshold);
+            const auto o = detector_options(max_iterations, converged_fraction,
+                                            low_confidence_threshold, multi_start, weighted_fit);
             py::gil_scoped_release release;
             return run_detector(d, img, initial, observed, o);
           },
           py::arg("image"), py::arg("initial") = py::none(), py::arg("observed") = py::none(),
           py::arg("max_iterations_per_level") = 12, py::arg("converged_fraction") = 0.9,
-          py::arg("low_confidence_threshold") = 0.75,
+          py::arg("low_confidence_threshold") = 0.75, py::arg("multi_start") = true,
+          py::arg("weighted_fit") = true,
           "Detect the landmarks in an H by W [by C] float image (dark lines on light paper). "
           "initial: optional #L by 2 starting points (observed flags mark the valid ones). Raises "
           "ValueError for a blank, mostly dark, too small or too large image.")
       .def("fit_shape", &LandmarkDetector::fit_shape, py::arg("points"),
            py::arg("weights") = Eigen::VectorXd(),
            "The closest plausible shape (similarity + |b| <= 3 sqrt(lambda)) to #L by 2 points.")
+      .def_static("fit_weight", &fit_weight, py::arg("cost_ratio"), py::arg("ink"),
+                  "Weight of a searched point in the shape fit: 1 / (1 + cost_ratio), times "
+                  "kNoInkWeight when ink is 0 (an inked landmark without ink).")
       .def_property_readonly("model", &LandmarkDetector::model,
                              py::return_value_policy::reference_internal);
   m.def(

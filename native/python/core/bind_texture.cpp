@@ -1,9 +1,13 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include <algorithm>
+#include <cstddef>
 #include <stdexcept>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "../bindings.h"
+#include "facesketch/texture/affine_color.h"
 #include "facesketch/texture/rasterize_uv.h"
 #include "facesketch/texture/resample_texture.h"
 
@@ -61,6 +65,36 @@ py::array_t<float> resample(const FloatArray& source, const Eigen::Ref<const Mat
 void bind_texture(py::module_& m) {
   using RefD = Eigen::Ref<const MatrixXdR>;
   using RefI = Eigen::Ref<const MatrixXiR>;
+  m.def(
+      "apply_affine_color",
+      [](const FloatArray& image,
+         const py::array_t<bool, py::array::c_style | py::array::forcecast>& mask,
+         const Eigen::Ref<const MatrixXdR>& map) {
+        if (image.ndim() != 3 || image.shape(2) < 3)
+          throw std::invalid_argument("apply_affine_color: image must be H by W by C, C >= 3");
+        const int h = static_cast<int>(image.shape(0)), w = static_cast<int>(image.shape(1));
+        const int c = static_cast<int>(image.shape(2));
+        if (mask.ndim() != 2 || mask.shape(0) != h || mask.shape(1) != w)
+          throw std::invalid_argument("apply_affine_color: mask must be H by W like the image");
+        if (map.rows() != 4 || map.cols() != 3)
+          throw std::invalid_argument("apply_affine_color: map must be 4 by 3, got " +
+                                      std::to_string(map.rows()) + " by " +
+                                      std::to_string(map.cols()));
+        const AffineColorMap mm = map;
+        py::array_t<float> out({h, w, c});
+        float* o = out.mutable_data();
+        const auto* mk = reinterpret_cast<const unsigned char*>(mask.data());
+        {
+          py::gil_scoped_release release;
+          std::copy(image.data(), image.data() + static_cast<std::size_t>(h) * w * c, o);
+          apply_affine_color(o, w, h, c, mk, mm);
+        }
+        return out;
+      },
+      py::arg("image"), py::arg("mask"), py::arg("map"),
+      "A copy of image (float32 H by W by C, C >= 3) whose first three channels, where mask "
+      "(H by W) is true, become clamp([r g b 1] @ map, 0, 1), map being 4 by 3 (the skin-tone "
+      "transfer's fitted affine sRGB map). Raises ValueError on bad shapes or a non-finite map.");
   m.def(
       "rasterize_uv",
       [](const RefD& uv, const RefI& triangles, int width, int height, int gutter) {
@@ -120,9 +154,8 @@ void bind_texture(py::module_& m) {
   m.def(
       "resample_texture",
       [](const FloatArray& source, const RefD& source_uv, const RefI& triangles,
-         const UvRaster& raster, float background) {
-        return resample(source, source_uv, triangles, raster, background);
-      },
+         const UvRaster& raster,
+         float background) { return resample(source, source_uv, triangles, raster, background); },
       py::arg("source"), py::arg("source_uv"), py::arg("triangles"), py::arg("raster"),
       py::arg("background") = 0.0f,
       "Move a texture (H by W by C float array) from layout source_uv onto a UvRaster of the "

@@ -17,4 +17,5 @@ PYBIND11_MODULE(_core, m) {
   fp::bind_texture(m);
   fp::bind_poisson(m);
   fp::bind_png(m);
+  fp::bind_registration(m);
 }

@@ -29,7 +29,7 @@ struct ShapeFit {
 };
 
 ShapeFit fit_model_unchecked(const ActiveShapeModel& m, const MatrixXdR& target,
-                            const Eigen::VectorXd& w) {
+                             const Eigen::VectorXd& w) {
   const int l = m.num_landmarks();
   const int k = m.shape.num_components();
   const Eigen::VectorXd sd = m.shape.variances.cwiseMax(1e-18).cwiseSqrt();
@@ -116,59 +116,129 @@ std::vector<InkStatistics> candidate_boxes(const InkStatistics& ink, double aspe
   return out;
 }
 
+/// The iterations of one level from q (level-0 canonical pixels): every point moves to its best
+/// candidate, then the shape model is fitted (at level 0 weighted by fit_weight with
+/// opt.weighted_fit).
+/// `cost` is the mean of 1 − fit_weight over the points' last moves (profile cost and ink
+/// support together: 0 when every point matches its profile model on ink).
+struct LevelSearch {
+  MatrixXdR q;
+  double mahalanobis2 = 0.0;
+  Eigen::VectorXd b;
+  double cost = 0.0;
+  int iterations = 0;
+};
+
+LevelSearch search_level(const ActiveShapeModel& m, const InkImage& level, float peak, int lv,
+                         MatrixXdR q, int max_iterations, const LandmarkDetectorOptions& opt) {
+  const ActiveShapeModelOptions& o = m.options;
+  const int l = m.num_landmarks();
+  const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
+  const int span = k + ns;
+  const double f = 1.0 / (1 << lv);
+  // ink reach in level pixels (kInkReach level-0 pixels, at least one level pixel)
+  const double reach = std::max(1.0, ActiveShapeModel::kInkReach * f);
+  std::vector<double> grad(2 * span + 1), prof(p);
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(l);
+  LevelSearch s;
+  int it = 0;
+  for (; it < max_iterations; ++it) {
+    const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
+    MatrixXdR target = q;
+    int close = 0;
+    double cost_sum = 0.0;
+    for (int i = 0; i < l; ++i) {
+      const Eigen::Vector2d n = normals.row(i).transpose();
+      detail::sample_gradients(level, q.row(i).transpose() * f, n, span, grad.data());
+      double best = std::numeric_limits<double>::infinity();
+      int best_j = 0;
+      for (int j = -ns; j <= ns; ++j) {
+        std::copy(grad.begin() + (j + ns), grad.begin() + (j + ns) + p, prof.begin());
+        detail::normalise_profile(prof.data(), p);
+        const double c = profile_cost(m, lv, i, prof.data()) + 1e-9 * std::abs(j);
+        if (c < best) {
+          best = c;
+          best_j = j;
+        }
+      }
+      target.row(i) += (best_j / f) * n.transpose();
+      if (2 * std::abs(best_j) <= ns) ++close;
+      const double ratio = std::max(0.0, best / m.profile_cost_p90[lv][i]);
+      int ink = -1;
+      if (m.ink_hit_rate[i] >= 0.9)
+        ink = detail::ink_near(level, peak, target.row(i).transpose() * f, n, reach) ? 1 : 0;
+      const double wi = fit_weight(ratio, ink);
+      cost_sum += 1.0 - wi;
+      if (opt.weighted_fit && lv == 0) w[i] = wi;
+    }
+    const ShapeFit fit = fit_model(m, target, w);
+    q = fit.points;
+    s.mahalanobis2 = fit.mahalanobis2;
+    s.b = fit.b;
+    s.cost = cost_sum / l;
+    if (close >= opt.converged_fraction * l) {
+      ++it;
+      break;
+    }
+  }
+  s.q = std::move(q);
+  s.iterations = it;
+  return s;
+}
+
+/// Another start replaces the first (the mean shape where the ink box puts it) only when its
+/// cost is lower by this much (a share of all points' weight).
+constexpr double kStartMargin = 0.03;
+
+/// Placements of the mean shape `q0` (#L by 2) for a multi-start: as given, scaled by 0.85 and
+/// 1.15 about its centre, shifted by ±10 % of its height and by ±8 % of its width.
+std::vector<MatrixXdR> start_shapes(const MatrixXdR& q0) {
+  const Eigen::RowVector2d c = q0.colwise().mean();
+  const Eigen::RowVector2d ext = q0.colwise().maxCoeff() - q0.colwise().minCoeff();
+  std::vector<MatrixXdR> out{q0};
+  for (double s : {0.85, 1.15}) out.push_back(((q0.rowwise() - c) * s).rowwise() + c);
+  for (double dy : {-0.1, 0.1}) out.push_back(q0.rowwise() + Eigen::RowVector2d(0, dy * ext.y()));
+  for (double dx : {-0.08, 0.08}) out.push_back(q0.rowwise() + Eigen::RowVector2d(dx * ext.x(), 0));
+  return out;
+}
+
 LandmarkDetection run_search(const ActiveShapeModel& m, const Image& sketch,
                              const InkLevels& levels, const detail::CanonicalFrame& frame,
-                             MatrixXdR q, int start, const LandmarkDetectorOptions& opt) {
+                             const std::vector<MatrixXdR>& starts, int start,
+                             const LandmarkDetectorOptions& opt) {
   const ActiveShapeModelOptions& o = m.options;
   const int l = m.num_landmarks();
   const int size = m.canonical_image_size();
   const std::vector<InkImage> pyramid = detail::canonical_pyramid(sketch, levels, frame, o, size);
+  std::vector<float> peaks;
+  for (const InkImage& lv : pyramid) peaks.push_back(detail::peak_ink(lv));
 
   LandmarkDetection r;
-  const int k = o.profile_half_length, p = m.profile_length(), ns = o.search_half_length;
-  const int span = k + ns;
-  std::vector<double> grad(2 * span + 1), prof(p);
-  Eigen::VectorXd ones = Eigen::VectorXd::Ones(l);
-  double mahalanobis2 = 0.0;
-  for (int lv = start; lv >= 0; --lv) {
-    const double f = 1.0 / (1 << lv);
-    int it = 0;
-    for (; it < opt.max_iterations_per_level; ++it) {
-      const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
-      MatrixXdR target = q;
-      int close = 0;
-      for (int i = 0; i < l; ++i) {
-        const Eigen::Vector2d n = normals.row(i).transpose();
-        detail::sample_gradients(pyramid[lv], q.row(i).transpose() * f, n, span, grad.data());
-        double best = std::numeric_limits<double>::infinity();
-        int best_j = 0;
-        for (int j = -ns; j <= ns; ++j) {
-          std::copy(grad.begin() + (j + ns), grad.begin() + (j + ns) + p, prof.begin());
-          detail::normalise_profile(prof.data(), p);
-          const double c = profile_cost(m, lv, i, prof.data()) + 1e-9 * std::abs(j);
-          if (c < best) {
-            best = c;
-            best_j = j;
-          }
-        }
-        target.row(i) += (best_j / f) * n.transpose();
-        if (2 * std::abs(best_j) <= ns) ++close;
-      }
-      const ShapeFit fit = fit_model(m, target, ones);
-      q = fit.points;
-      mahalanobis2 = fit.mahalanobis2;
-      r.shape_coefficients = fit.b;
-      if (close >= opt.converged_fraction * l) {
-        ++it;
-        break;
-      }
-    }
-    r.iterations.push_back(it);
+  const int k = o.profile_half_length, p = m.profile_length();
+  std::vector<double> prof(p);
+  // the coarsest level from every start; the lowest final profile cost continues
+  LevelSearch best;
+  for (size_t s = 0; s < starts.size(); ++s) {
+    LevelSearch ls = search_level(m, pyramid[start], peaks[start], start, starts[s],
+                                  opt.max_iterations_per_level, opt);
+    if (s == 0 || ls.cost < best.cost - kStartMargin) best = std::move(ls);
+  }
+  MatrixXdR q = best.q;
+  double mahalanobis2 = best.mahalanobis2;
+  r.shape_coefficients = best.b;
+  r.iterations.push_back(best.iterations);
+  for (int lv = start - 1; lv >= 0; --lv) {
+    LevelSearch ls =
+        search_level(m, pyramid[lv], peaks[lv], lv, q, opt.max_iterations_per_level, opt);
+    q = std::move(ls.q);
+    mahalanobis2 = ls.mahalanobis2;
+    r.shape_coefficients = ls.b;
+    r.iterations.push_back(ls.iterations);
   }
 
   // confidence: ink at the final "inked" landmarks, and shape plausibility
   const MatrixXdR normals = detail::contour_normals(q, m.neighbours);
-  const float peak = detail::peak_ink(pyramid[0]);
+  const float peak = peaks[0];
   r.point_cost.resize(l);
   r.ink_support = Eigen::VectorXd::Constant(l, -1.0);
   int inked = 0, supported = 0;
@@ -202,6 +272,11 @@ void set_ink(LandmarkDetection& r, const InkStatistics& stats) {
 }
 
 }  // namespace
+
+double fit_weight(double cost_ratio, int ink) {
+  const double c = cost_ratio > 0 ? cost_ratio : 0.0;  // NaN and negatives count as 0
+  return (1.0 / (1.0 + (std::isfinite(c) ? c : 1e300))) * (ink == 0 ? kNoInkWeight : 1.0);
+}
 
 LandmarkDetector::LandmarkDetector(const ActiveShapeModel& model) : model_(model) {
   if (model_.empty() || model_.shape.num_components() == 0 ||
@@ -314,7 +389,7 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
     MatrixXdR init = frame.to_canonical(*initial);
     for (int i = 0; i < l; ++i)
       if (!(*observed)[i]) init.row(i).setZero();
-    LandmarkDetection r = run_search(m, sketch, levels, frame, fit_model(m, init, w0).points,
+    LandmarkDetection r = run_search(m, sketch, levels, frame, {fit_model(m, init, w0).points},
                                      std::min(1, o.levels - 1), opt);
     set_ink(r, stats);
     return r;
@@ -327,8 +402,10 @@ LandmarkDetection LandmarkDetector::search(const Image& sketch, const MatrixXdR*
   const std::vector<InkStatistics> boxes = candidate_boxes(stats, m.box_aspect);
   for (size_t c = 0; c < boxes.size(); ++c) {
     const detail::CanonicalFrame frame = detail::frame_from_ink_box(boxes[c], o, size);
+    const MatrixXdR q0 = mean_pose.apply(mean);
     LandmarkDetection r =
-        run_search(m, sketch, levels, frame, mean_pose.apply(mean), o.levels - 1, opt);
+        run_search(m, sketch, levels, frame, opt.multi_start ? start_shapes(q0) : std::vector{q0},
+                   o.levels - 1, opt);
     if (c > 0) r.low_confidence = r.confidence < opt.low_confidence_threshold + kRetryMargin;
     if (best.points.size() == 0 || r.confidence > best.confidence + 1e-9) best = std::move(r);
     if (!best.low_confidence) break;

@@ -58,7 +58,8 @@ void ldlt_solve_in_place(const SparseMatrix& L, const Eigen::VectorXd& D, Rows& 
   }
   for (int i = 0; i < n; ++i) {
     const double inv = 1.0 / D[i];
-    for (int c = 0; c < nc; ++c) X[static_cast<size_t>(i) * nc + c] = inv * X[static_cast<size_t>(i) * nc + c];
+    for (int c = 0; c < nc; ++c)
+      X[static_cast<size_t>(i) * nc + c] = inv * X[static_cast<size_t>(i) * nc + c];
   }
   for (int i = n - 1; i >= 0; --i) {
     double* xi = X + static_cast<size_t>(i) * nc;
@@ -236,7 +237,7 @@ void solve(const float* base, const float* guidance, int w, int h, int nc,
   }
   outer[n] = static_cast<int>(inner.size());
   const Eigen::Map<const SparseMatrix> lower(n, n, outer[n], outer.data(), inner.data(),
-                                            values.data());
+                                             values.data());
 
   // The fill-reducing ordering and the factorisation SimplicialLDLT<…, Lower, AMDOrdering> would
   // make of `lower` (the same AMD input pattern, the same permuted upper triangle), without its
@@ -266,8 +267,7 @@ void solve(const float* base, const float* guidance, int w, int h, int nc,
 
 void poisson_blend_into(const float* base, const float* guidance, int w, int h, int nc,
                         const unsigned char* mask, const unsigned char* valid, float* out) {
-  if (w < 0 || h < 0 || nc < 0)
-    throw std::invalid_argument("poisson_blend: negative dimensions");
+  if (w < 0 || h < 0 || nc < 0) throw std::invalid_argument("poisson_blend: negative dimensions");
   const size_t texels = static_cast<size_t>(w) * h;
   if (out != base) std::copy(base, base + texels * nc, out);
   if (texels == 0 || nc == 0) return;

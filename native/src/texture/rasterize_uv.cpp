@@ -70,15 +70,15 @@ bool row_span(const Corners& c, int y, double eps, int* x0, int* x1) {
   const double(&p)[3][2] = c.p;
   // w_k(x) = a_k·x + b_k on this row.
   const double a[3] = {(p[1][1] - p[2][1]) / c.d, (p[2][1] - p[0][1]) / c.d, 0.0};
-  const double b[3] = {
-      ((p[1][1] - p[2][1]) * -p[2][0] + (p[2][0] - p[1][0]) * (y - p[2][1])) / c.d,
-      ((p[2][1] - p[0][1]) * -p[2][0] + (p[0][0] - p[2][0]) * (y - p[2][1])) / c.d, 0.0};
+  const double b[3] = {((p[1][1] - p[2][1]) * -p[2][0] + (p[2][0] - p[1][0]) * (y - p[2][1])) / c.d,
+                       ((p[2][1] - p[0][1]) * -p[2][0] + (p[0][0] - p[2][0]) * (y - p[2][1])) / c.d,
+                       0.0};
   double lo = *x0, hi = *x1;
   for (int k = 0; k < 3; ++k) {
     const double ak = k < 2 ? a[k] : -a[0] - a[1];
     const double bk = k < 2 ? b[k] : 1.0 - b[0] - b[1];
     if (std::abs(ak) < 1e-6) continue;  // nearly constant along the row: no narrowing
-    const double x = (eps - bk) / ak;    // w_k >= eps on one side of x
+    const double x = (eps - bk) / ak;   // w_k >= eps on one side of x
     if (ak > 0)
       lo = std::max(lo, x);
     else
@@ -104,8 +104,9 @@ UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
   if (tris.size() && (tris.minCoeff() < 0 || tris.maxCoeff() >= uv.rows()))
     throw std::invalid_argument("rasterize_uv: triangle index out of range");
   if (gutter < 0 || gutter > std::max(width, height))
-    throw std::invalid_argument("rasterize_uv: gutter must be 0.." + std::to_string(std::max(width, height)) +
-                                ", got " + std::to_string(gutter));
+    throw std::invalid_argument("rasterize_uv: gutter must be 0.." +
+                                std::to_string(std::max(width, height)) + ", got " +
+                                std::to_string(gutter));
   // finite and within ±1e4 texture units, so every texel position below converts to int
   if (!uv.allFinite() || (uv.array().abs() > 1e4).any())
     throw std::invalid_argument("rasterize_uv: uv coordinates must be finite and within ±1e4");
@@ -187,7 +188,8 @@ UvRaster rasterize_uv(const Eigen::Ref<const MatrixXdR>& uv,
       for (double& v : w) s += (v = std::max(0.0, v));
       if (s <= 0.0) continue;
       best[j] = b;
-      for (int m = 0; m < 3; ++m) r.barycentric[3 * static_cast<size_t>(i) + m] = static_cast<float>(w[m] / s);
+      for (int m = 0; m < 3; ++m)
+        r.barycentric[3 * static_cast<size_t>(i) + m] = static_cast<float>(w[m] / s);
     }
     for (size_t j = 0; j < ring.size(); ++j) {
       tri[ring[j]] = best[j];  // −1 again if it could not be filled

@@ -117,8 +117,8 @@ void sample_bilinear(const Image& img, double u, double v, float* out) {
   sample<0>(img.pixels.data(), img.width, img.height, img.channels, u, v, out);
 }
 
-void resample_texture_into(const float* source, int source_width, int source_height,
-                           int channels, const Eigen::Ref<const MatrixXdR>& source_uv,
+void resample_texture_into(const float* source, int source_width, int source_height, int channels,
+                           const Eigen::Ref<const MatrixXdR>& source_uv,
                            const Eigen::Ref<const MatrixXiR>& triangles, const UvRaster& target,
                            float background, float* out) {
   if (source == nullptr || source_width <= 0 || source_height <= 0 || channels <= 0)
@@ -159,10 +159,10 @@ Image resample_texture(const Image& source, const Eigen::Ref<const MatrixXdR>& s
   out.width = target.width;
   out.height = target.height;
   out.channels = source.channels;
-  assign_texels(out.pixels,
-                static_cast<size_t>(std::max(target.width, 0)) * std::max(target.height, 0) *
-                    source.channels,
-                background);
+  assign_texels(
+      out.pixels,
+      static_cast<size_t>(std::max(target.width, 0)) * std::max(target.height, 0) * source.channels,
+      background);
   resample_texture_into(source.pixels.data(), source.width, source.height, source.channels,
                         source_uv, triangles, target, background, out.pixels.data());
   return out;

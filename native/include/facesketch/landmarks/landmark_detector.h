@@ -19,7 +19,22 @@ struct LandmarkDetectorOptions {
   double converged_fraction = 0.9;  ///< a level ends when this share of points moves ≤ n_s/2
   /// confidence below this sets LandmarkDetection::low_confidence
   double low_confidence_threshold = 0.75;
+  /// Start the search without initial points from several placements of the mean shape (see
+  /// LandmarkDetector) and keep the one with the lowest profile cost at the coarsest level.
+  bool multi_start = true;
+  /// Weight each point of the finest level's shape fits by its profile cost and ink support
+  /// (fit_weight).
+  bool weighted_fit = true;
 };
+
+/// Weight of one searched point in the shape fit (issue 15): 1 / (1 + c) for a profile cost c
+/// (the Mahalanobis cost over the training 90th percentile of that landmark and level; c ≥ 0),
+/// times kNoInkWeight when the landmark is an "inked" one (ink near it in ≥ 90 % of the training
+/// sketches) but the chosen candidate has no ink within reach (`ink` 0; 1 ink there, −1 a
+/// landmark that need not be inked). In (0, 1]; a point that matches its profile model and sits
+/// on ink counts most, a badly matching one on bare paper least.
+double fit_weight(double cost_ratio, int ink);
+constexpr double kNoInkWeight = 0.2;
 
 /// The 83 landmarks found in a sketch.
 struct LandmarkDetection {
@@ -45,6 +60,15 @@ struct LandmarkDetection {
 /// moves to the candidate along its contour normal (−n_s..n_s level pixels) whose normalised
 /// gradient profile has the lowest Mahalanobis cost; the shape model is then fitted to the moved
 /// points (similarity + b, |b_i| ≤ 3√λ_i), until 90 % of the points move at most n_s/2.
+///
+/// Without initial points (and with LandmarkDetectorOptions::multi_start) the coarsest level is
+/// searched from 7 placements of the mean shape in the frame: as placed, scaled by 0.85 and
+/// 1.15 about its centre, shifted by ±10 % of its height (the ink box's top is off when hair or
+/// a tall forehead is drawn) and by ±8 % of its width; the one whose final cost — the mean of
+/// 1 − fit_weight over the points (profile cost and ink support) — is lowest continues to the
+/// finer levels. With LandmarkDetectorOptions::weighted_fit every shape fit of the finest level
+/// weights its points by fit_weight (the similarity and b of fit_shape with weights); the
+/// coarser levels stay unweighted, so a start far off keeps the whole shape together.
 ///
 /// Without initial points, a result below the confidence threshold is retried from boxes of the
 /// training sketches' aspect inside the ink box (top- or bottom-aligned when the ink is taller

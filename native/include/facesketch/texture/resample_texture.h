@@ -26,8 +26,8 @@ Image resample_texture(const Image& source, const Eigen::Ref<const MatrixXdR>& s
 /// source_height·source_width·channels floats (row-major from the top-left, channel-interleaved,
 /// like Image::pixels) and `out` target.height·target.width·channels floats, every one of which
 /// is written. Bit-identical to resample_texture.
-void resample_texture_into(const float* source, int source_width, int source_height,
-                           int channels, const Eigen::Ref<const MatrixXdR>& source_uv,
+void resample_texture_into(const float* source, int source_width, int source_height, int channels,
+                           const Eigen::Ref<const MatrixXdR>& source_uv,
                            const Eigen::Ref<const MatrixXiR>& triangles, const UvRaster& target,
                            float background, float* out);
 

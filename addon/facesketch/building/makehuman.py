@@ -74,7 +74,7 @@ from pathlib import Path
 import numpy as np
 
 from . import template as _template
-from .paths import data_dir as _data_dir
+from ..core.paths import data_dir as _data_dir
 
 #: MakeHuman's age control points (Human.MIN_AGE, MID_AGE, MAX_AGE), years.
 MIN_AGE, MID_AGE, MAX_AGE = 1.0, 25.0, 90.0
@@ -132,7 +132,8 @@ def read_target(path: Path | str) -> tuple[np.ndarray, np.ndarray]:
 def load_target(path: Path | str, hm08_vertices: np.ndarray) -> np.ndarray:
     """Dense #V by 3 offset (mm) of a target restricted to the template's base-mesh vertices."""
     hm08 = np.asarray(hm08_vertices, np.int64)
-    key = (str(Path(path).resolve()), len(hm08), hash(hm08.tobytes()))
+    # keyed by the path as given (resolving it costs more than the rest of a cached call)
+    key = (str(path), len(hm08), hash(hm08.tobytes()))
     hit = _DENSE.get(key)
     if hit is not None:
         return hit
@@ -300,6 +301,13 @@ def face_modifiers(data_dir: Path | str | None = None,
     ``self_symmetric`` is computed.
     """
     mh = Path(_data_dir(data_dir)) / "makehuman"
+    t = get_template(data_dir)
+    hm08, mirror = t.hm08_vertices, t.mirror
+    if hm08_vertices is not None and not np.array_equal(hm08_vertices, hm08):
+        hm08, mirror = np.asarray(hm08_vertices, np.int64), None
+    key = (str(mh.resolve()), hash(hm08.tobytes()), include_ears)
+    if key in _MODS:
+        return list(_MODS[key])
     tdir = mh / "targets"
     doc = json.loads((mh / "modifiers" / "modeling_modifiers.json").read_text())
     mods: list[FaceModifier] = []
@@ -325,13 +333,6 @@ def face_modifiers(data_dir: Path | str | None = None,
     mods = [FaceModifier(m.name, m.decr, m.incr, m.group,
                          _opposite_name(m.name) if _opposite_name(m.name) in names else None)
             for m in mods]
-    t = get_template(data_dir)
-    hm08, mirror = t.hm08_vertices, t.mirror
-    if hm08_vertices is not None and not np.array_equal(hm08_vertices, hm08):
-        hm08, mirror = np.asarray(hm08_vertices, np.int64), None
-    key = (str(mh.resolve()), hash(hm08.tobytes()), include_ears)
-    if key in _MODS:
-        return list(_MODS[key])
     out = []
     for m in mods:
         dense = [load_target(p, hm08) for p in (m.decr, m.incr) if p is not None]
@@ -428,15 +429,19 @@ def compose(macro: dict[str, float], modifiers: dict[str, float],
     return X
 
 
-def _macro_draw(rng: np.random.Generator, gender_label: str, ethnicity_label: str):
+def _macro_draw(rng: np.random.Generator, gender_label: str, ethnicity_label: str,
+                gender_spread: float = 0.15, ethnic_dominant: tuple[float, float] = (0.75, 1.0)):
     if gender_label not in GENDER_LABELS:
         raise ValueError(f"gender_label {gender_label!r} not in {GENDER_LABELS}")
     if ethnicity_label not in ETHNICITY_LABELS:
         raise ValueError(f"ethnicity_label {ethnicity_label!r} not in {tuple(ETHNICITY_LABELS)}")
-    g = rng.uniform(0.0, 0.15)
+    if not 0.5 <= ethnic_dominant[0] <= ethnic_dominant[1] <= 1.0:
+        raise ValueError(f"ethnic_dominant {ethnic_dominant!r}: the labelled ethnicity's weight "
+                         "range must lie in [0.5, 1] (so the label stays the largest weight)")
+    g = rng.uniform(0.0, gender_spread)
     gender = g if gender_label == "female" else 1.0 - g
     dom = ETHNICITY_LABELS[ethnicity_label]
-    wd = rng.uniform(0.75, 1.0)
+    wd = rng.uniform(*ethnic_dominant)
     others = [r for r in RACES if r != dom]
     split = rng.uniform()
     ethnic = {dom: wd, others[0]: (1 - wd) * split, others[1]: (1 - wd) * (1 - split)}
@@ -448,12 +453,14 @@ def sample_subject(rng: np.random.Generator, gender_label: str, ethnicity_label:
                    modifier_fraction: float = 0.5, muscle_range=(0.35, 0.65),
                    weight_range=(0.35, 0.65), symmetric: bool = True,
                    asym_amplitude: float = 0.0, subject_id: str = "", center: bool = True,
-                   data: Path | str | None = None) -> SubjectShape:
+                   data: Path | str | None = None, gender_spread: float = 0.15,
+                   ethnic_dominant: tuple[float, float] = (0.75, 1.0)) -> SubjectShape:
     """One random subject around the given labels.
 
-    Macro values: gender uniform in [0, 0.15] (female) or [0.85, 1] (male); the labelled
-    ethnicity ("european" = MakeHuman caucasian) gets a weight uniform in [0.75, 1], the rest is
-    split uniformly at random between the other two; muscle/weight uniform in the given ranges;
+    Macro values: gender uniform in [0, gender_spread] (female) or [1 - gender_spread, 1]
+    (male), default 0.15; the labelled ethnicity ("european" = MakeHuman caucasian) gets a weight
+    uniform in ``ethnic_dominant`` (default [0.75, 1]; at least 0.5, so the label is always the
+    largest weight), the rest is split uniformly at random between the other two; muscle/weight uniform in the given ranges;
     the age is used as given (years). Detail modifiers: each face modifier (one draw per
     left/right pair) is used with probability ``modifier_fraction``, with a value
     ``N(0, modifier_amplitude)`` clipped to [-1, 1] (single-target 0..1 modifiers such as
@@ -473,7 +480,7 @@ def sample_subject(rng: np.random.Generator, gender_label: str, ethnicity_label:
     translation, no rotation or scale; sizes stay in mm) and kept in ``translation_mm``;
     ``raw_vertices`` gives the uncentered ``(base + sum w * targets) * 100 - origin``.
     """
-    gender, ethnic = _macro_draw(rng, gender_label, ethnicity_label)
+    gender, ethnic = _macro_draw(rng, gender_label, ethnicity_label, gender_spread, ethnic_dominant)
     muscle = float(rng.uniform(*muscle_range))
     weight = float(rng.uniform(*weight_range))
     macro = macro_weights(gender, age_years, ethnic, muscle, weight)

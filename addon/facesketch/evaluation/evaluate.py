@@ -27,9 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import landmark_file as _lf
-from . import reconstruct as _rc
-from .paths import REPO_DIR, project_data_dir
+from ..core import landmark_file as _lf
+from ..core import options as _options
+from ..core import reconstruct as _rc
+from ..core import surfaces as _surfaces
+from ..core.paths import REPO_DIR, project_data_dir
+from ..building import wide_heldout as _wide
 
 SEED = 20240806
 IMAGE_SIDE = 1024
@@ -49,6 +52,16 @@ REGIONS = ("eyes", "brows", "nose", "mouth", "outline")
 GOAL_VS_RBF = 0.75
 GOAL_VS_MEAN = 0.6
 GOAL_MEAN_MM = 1.6
+#: The held-out sets: the first (from the training generator) and the second (wider, issue 14).
+HELDOUT_SETS = ("heldout", _wide.NAME)
+#: Methods whose error is decomposed into size / depth / x,y / surface (and auto, registered).
+DECOMPOSED = tuple(m for m in ("meshik", "rbf", "linear", "auto") if m in METHODS)
+DECOMPOSITION_PARTS = ("size", "depth", "xy", "surface")
+#: The goals on the second held-out set (issue 14), 1 px noise, camera known.
+WIDE_GOAL_SIM_MM = 2.3
+WIDE_GOAL_SIM_VS_RBF = 0.85
+WIDE_GOAL_ORACLE_MM = 1.5
+WIDE_GOAL_KNOWN_SIZE_MM = 2.5
 
 
 def noise_key(sigma: float) -> str:
@@ -64,6 +77,62 @@ def aligned_errors(fs, recon: np.ndarray, truth: np.ndarray, with_scale: bool = 
     t = fs.similarity_transform(recon, truth, bool(with_scale))
     d = np.linalg.norm(np.asarray(t.apply(recon)) - truth, axis=1)
     return d, t
+
+
+def rms_size(verts: np.ndarray) -> float:
+    """A face's size: the RMS distance of its vertices (#V by 3 mm) from their centroid (mm)."""
+    v = np.asarray(verts, float)
+    return float(np.sqrt(((v - v.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+
+def decompose(rec, held: list[dict], truth: np.ndarray, est_landmarks: np.ndarray,
+              err: dict, err_sim: dict, oracle: dict, rec_size: dict, true_size: np.ndarray) -> dict:
+    """Where each method's rigid error comes from, as a chain of errors on the same subjects
+    (means over subjects and vertices, mm):
+
+    * E0 the rigid error of the full reconstruction; E1 the same after a similarity alignment;
+    * E2 the similarity-aligned error of the surface from the estimated landmarks with their
+      depth replaced by the truth's (the estimate similarity-aligned onto the true landmarks
+      first, then z := true z): only the x, y landmark error is left;
+    * E3 the rigid error of the surface from the true landmarks (the surface step alone).
+
+    size = E0 - E1, depth = E1 - E2, xy = E2 - E3, surface = E3 (they sum to E0).
+    ``est_landmarks``: #N by 83 by 3 (the estimates, method-independent); ``err``/``err_sim``/
+    ``oracle``: per method #N by #V per-vertex errors; ``rec_size``: per method #N sizes
+    (:func:`rms_size`) of the reconstructions, ``true_size`` #N of the truths."""
+    fs, lmv = rec.fs, rec.landmark_vertices
+    n = len(held)
+    regions = [r.replace("_left", "").replace("_right", "") for r in _landmark_regions()]
+    axis_sq = np.zeros((n, len(lmv), 3))
+    xy_only = {m: np.zeros(n) for m in err}
+    for i in range(n):
+        gt = np.ascontiguousarray(truth[i][lmv])
+        t = fs.similarity_transform(np.ascontiguousarray(est_landmarks[i]), gt, True)
+        al = np.asarray(t.apply(np.ascontiguousarray(est_landmarks[i])))
+        axis_sq[i] = (al - gt) ** 2
+        fixed = al.copy()
+        fixed[:, 2] = gt[:, 2]
+        settings = _rc.Settings(gender=held[i]["gender"], ethnicity=held[i]["ethnicity"])
+        for m in err:
+            v, _ = rec.surface(np.ascontiguousarray(fixed), m, settings)
+            xy_only[m][i] = aligned_errors(fs, v, truth[i], True)[0].mean()
+    out = {"methods": {}, "note": decompose.__doc__.split("\n\n")[0].strip(),
+           "landmark_rms_mm": {ax: float(np.sqrt(axis_sq[..., k].mean()))
+                               for k, ax in enumerate("xyz")},
+           "landmark_rms_z_per_region_mm": {
+               r: float(np.sqrt(axis_sq[:, [j for j, q in enumerate(regions) if q == r], 2].mean()))
+               for r in dict.fromkeys(regions)}}
+    for m in err:
+        e0, e1 = float(err[m].mean()), float(err_sim[m].mean())
+        e2, e3 = float(xy_only[m].mean()), float(oracle[m].mean())
+        ratio = rec_size[m] / true_size
+        out["methods"][m] = {
+            "rigid_mm": e0, "similarity_mm": e1, "xy_only_mm": e2, "true_landmarks_mm": e3,
+            "size": e0 - e1, "depth": e1 - e2, "xy": e2 - e3, "surface": e3,
+            "size_ratio": _stats(ratio),
+            "corr_size_vs_true": (float(np.corrcoef(rec_size[m], true_size)[0, 1])
+                                  if n > 2 and rec_size[m].std() > 0 else None)}
+    return out
 
 
 def vertex_regions(mean: np.ndarray, landmark_vertices, landmark_regions) -> np.ndarray:
@@ -139,17 +208,37 @@ def _summary(per_vertex: np.ndarray, per_vertex_sim: np.ndarray, scales, regions
 
 
 # ---------------------------------------------------------------- the run
-def run(model=None, n_subjects: int | None = None, quick: bool = False, progress=print) -> dict:
-    """Run the protocol; returns the results document and the arrays the figures need."""
-    t_start = time.perf_counter()
-    rec = _rc.Reconstructor(model)
-    fs = rec.fs
+def heldout_set(rec, name: str = "heldout", data=None, progress=None) -> tuple[list[dict], np.ndarray]:
+    """The held-out subjects (labels) and their true vertices (#N by #V by 3 mm) of set ``name``:
+    ``heldout`` (the first set, from the training generator) or ``wide`` (the second,
+    :mod:`..building.wide_heldout`; made from the open data ``data`` and cached when the model
+    directory does not hold it yet)."""
     dset = rec.model_dir / "dataset"
-    truth_all = np.load(dset / "heldout_vertices.npy")
-    held = [s for s in json.loads((dset / "subjects.json").read_text())["subjects"]
-            if s["split"] == "heldout"]
+    if name == "heldout":
+        truth_all = np.load(dset / "heldout_vertices.npy")
+        held = [s for s in json.loads((dset / "subjects.json").read_text())["subjects"]
+                if s["split"] == "heldout"]
+    elif name == _wide.NAME:
+        ws = _wide.ensure(rec.model_dir, data, progress=progress)
+        held, truth_all = ws.subjects, ws.vertices
+    else:
+        raise ValueError(f"unknown held-out set {name!r} (expected {' or '.join(HELDOUT_SETS)})")
     if len(held) != len(truth_all):
         raise ValueError(f"{dset}: {len(held)} held-out subjects but {len(truth_all)} vertex sets")
+    if truth_all.shape[1:] != rec.mean.shape:
+        raise ValueError(f"{dset}: held-out set {name!r} has {truth_all.shape[1]} vertices, the "
+                         f"model {rec.mean.shape[0]} (rebuild the model)")
+    return held, truth_all
+
+
+def run(model=None, n_subjects: int | None = None, quick: bool = False, progress=print,
+        heldout: str = "heldout", data=None, rec=None) -> dict:
+    """Run the protocol on held-out set ``heldout`` (:func:`heldout_set`); returns the results
+    document and the arrays the figures need. ``rec``: a loaded Reconstructor to reuse."""
+    t_start = time.perf_counter()
+    rec = rec if rec is not None else _rc.Reconstructor(model)
+    fs = rec.fs
+    held, truth_all = heldout_set(rec, heldout, data, progress)
     total = len(held)
     if n_subjects is None:
         n = QUICK_SUBJECTS if quick else total
@@ -171,6 +260,9 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
     lm_conv = {k: np.zeros(n, bool) for k in err}
     dist_ratio = {k: np.full(n, np.nan) for k in err}
     keep = {}           # reconstructions for the Fig. 2 figure (1 px, camera known)
+    est_lm = {(sg, c): np.zeros((n, len(lmv), 3)) for sg in noises for c in CAMERAS}
+    lf_known = {}       # the camera-known landmark files, for the known-size runs
+    rec_size = {k: np.zeros(n) for k in err}
     subjects_out = []
     # The pixel noise actually added to the landmark files, per noise level (RMS per
     # coordinate): the protocol's check that the files are the noisy ones.
@@ -200,6 +292,8 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
                 camera = ({"model": "perspective", "focal_length_px": p["focal_length_px"],
                            "principal_point": list(PRINCIPAL_POINT)} if c == "camera_known" else None)
                 lf = _lf.parse(landmark_doc(pts, camera), f"{s['subject_id']} {noise_key(sg)} {c}")
+                if c == "camera_known":
+                    lf_known[(sg, i)] = lf
                 jobs = [(m, None) for m in METHODS]
                 if c == "camera_known":
                     jobs.append((PARALLEL, "parallel"))
@@ -218,6 +312,9 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
                     err[k][i], err_sim[k][i], scale[k][i] = d, ds, ts.scale
                     lm_err[k][i] = dl.mean()
                     lm_conv[k][i] = bool(r.report["landmarks3d"]["converged"])
+                    rec_size[k][i] = rms_size(r.vertices)
+                    if m == "meshik":
+                        est_lm[(sg, c)][i] = r.landmarks3d
                     if proj is None:
                         dist_ratio[k][i] = r.report["landmarks3d"]["camera_centre_mm"][2] / p["distance_mm"]
                     if sg == 1.0 and c == "camera_known" and m in ("meshik", PARALLEL):
@@ -230,6 +327,18 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
         for m in METHODS:
             v, _ = rec.surface(np.ascontiguousarray(truth_all[i][lmv]), m, settings)
             oracle[m][i], _ = aligned_errors(fs, v, truth_all[i], False)
+
+    true_size = np.array([rms_size(v) for v in truth_all[:n]])
+    dsg = 1.0 if 1.0 in noises else noises[0]
+    decomposition = decompose(rec, held[:n], truth_all[:n], est_lm[(dsg, "camera_known")],
+                              {m: err[(m, dsg, "camera_known")] for m in DECOMPOSED},
+                              {m: err_sim[(m, dsg, "camera_known")] for m in DECOMPOSED},
+                              {m: oracle[m] for m in DECOMPOSED},
+                              {m: rec_size[(m, dsg, "camera_known")] for m in DECOMPOSED},
+                              true_size)
+    decomposition["noise_px"] = dsg
+    known = known_size_errors(rec, held[:n], truth_all[:n], [lf_known[(dsg, i)] for i in range(n)])
+    known["noise_px"] = dsg
 
     results: dict = {}
     for (m, sg, c), e in err.items():
@@ -246,10 +355,17 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
             e, err_sim[k], scale[k], regions, extra)
 
     goals = goal_lines(results) if 1.0 in noises else []
+    oracle_doc = {
+        "note": "surface methods given the TRUE 3D landmarks (section 6 alone, no estimation)",
+        **{m: {"mean_mm": float(o.mean()), "std_mm": _stats(o.mean(axis=1))["std"]}
+           for m, o in oracle.items()}}
+    if heldout == _wide.NAME and 1.0 in noises:
+        goals = wide_goal_lines(results, oracle_doc, known)
     elapsed = time.perf_counter() - t_start
     doc = {
         "format": "facesketch.evaluation", "version": 1,
         "model_file": str(rec.model_file),
+        "heldout_set": heldout,
         "protocol": {
             "seed": SEED, "subjects": n, "quick": bool(quick), "image_px": [IMAGE_SIDE, IMAGE_SIDE],
             "principal_point_px": list(PRINCIPAL_POINT),
@@ -263,7 +379,8 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
                               f"{IMAGE_SIDE} px, principal point = image centre",
             "parallel": "camera-known files reconstructed with projection='parallel' (meshik)",
             "methods": list(METHODS) + [PARALLEL],
-            "labels": "gender and ethnicity from dataset/subjects.json",
+            "labels": "gender and ethnicity from dataset/subjects.json (wide set: "
+                      "dataset/heldout_wide.json; the largest ethnicity weight)",
             "error": "mean per-vertex Euclidean distance after rigid alignment (Kabsch, no scale) "
                      "of the reconstruction onto the ground truth; std over subjects (ddof=1)",
             "median": "median_mm: of all per-vertex errors pooled over subjects; "
@@ -279,10 +396,9 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
         "region_vertices": {r: int((regions == k).sum()) for k, r in enumerate(REGIONS)},
         "subjects": subjects_out,
         "results": results,
-        "oracle_landmarks": {
-            "note": "surface methods given the TRUE 3D landmarks (section 6 alone, no estimation)",
-            **{m: {"mean_mm": float(o.mean()), "std_mm": _stats(o.mean(axis=1))["std"]}
-               for m, o in oracle.items()}},
+        "oracle_landmarks": oracle_doc,
+        "decomposition": decomposition,
+        "known_size": known,
         "goals": goals,
         "timings_s": {"total": round(elapsed, 3), "reconstructions": n_rec,
                       "reconstruct_total": round(t_rec, 3),
@@ -290,7 +406,8 @@ def run(model=None, n_subjects: int | None = None, quick: bool = False, progress
                       "model_load": round(rec.load_ms / 1000.0, 3)},
     }
     arrays = {"rec": rec, "truth": truth_all[:n], "err": err, "err_sim": err_sim, "keep": keep, "regions": regions,
-              "protocol": protocol}
+              "protocol": protocol, "true_size": true_size,
+              "rec_size": rec_size.get(("meshik", dsg, "camera_known"))}
     return doc, arrays
 
 
@@ -308,6 +425,68 @@ def goal_lines(results: dict) -> list[dict]:
                     "line": f"{'PASS' if ok else 'MISS'}  {name} at 1 px, camera known: "
                             f"{value:.3f}{' mm' if unit == 'mm' else ''} "
                             f"(goal {'<' if unit == 'mm' else '≤'} {goal:g}{' mm' if unit == 'mm' else ''})"})
+    return out
+
+
+def known_size_errors(rec, held: list[dict], truth: np.ndarray, files: list) -> dict:
+    """Errors when the user gives the face's size (:mod:`..core.known_size`): per measurement
+    (the subject's true interpupillary distance, or true face width) and method, the rigid and
+    similarity-aligned mean per-vertex error (mm) of the camera-known reconstructions."""
+    from ..core import known_size as _ks
+
+    names = list(rec.model.landmark_names)
+    lmv = rec.landmark_vertices
+    out: dict = {"note": "the true measurement of each subject given (--ipd-mm / --face-width-mm)"}
+    for measure in ("ipd", "face_width"):
+        rows = {m: ([], []) for m in DECOMPOSED}
+        for i, s in enumerate(held):
+            gt = truth[i][lmv]
+            value = _ks.ipd(gt, names) if measure == "ipd" else _ks.face_width(gt, names)
+            for m in DECOMPOSED:
+                settings = _rc.Settings(gender=s["gender"], ethnicity=s["ethnicity"], method=m,
+                                        **{f"{measure}_mm": round(value, 3)})
+                r = rec.reconstruct(files[i], settings)
+                rows[m][0].append(aligned_errors(rec.fs, r.vertices, truth[i], False)[0].mean())
+                rows[m][1].append(aligned_errors(rec.fs, r.vertices, truth[i], True)[0].mean())
+        out[measure] = {m: {"mean_mm": float(np.mean(a)), "std_mm": _stats(a)["std"],
+                            "similarity_mm": float(np.mean(b))} for m, (a, b) in rows.items()}
+    return out
+
+
+def known_size_table(docs: list[dict]) -> str:
+    """Markdown: rigid error without / with a known size, per held-out set and method."""
+    lines = ["| held-out set | method | size from the prior | known IPD | known face width |",
+             "|---|---|---|---|---|"]
+    for d in docs:
+        k = d["known_size"]
+        for m in DECOMPOSED:
+            base = d["decomposition"]["methods"][m]["rigid_mm"]
+            lines.append(f"| {d['heldout_set']} | {m} | {base:.2f} | {k['ipd'][m]['mean_mm']:.2f} ± "
+                         f"{k['ipd'][m]['std_mm']:.2f} | {k['face_width'][m]['mean_mm']:.2f} ± "
+                         f"{k['face_width'][m]['std_mm']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def wide_goal_lines(results: dict, oracle: dict, known: dict | None = None) -> list[dict]:
+    """Issue 14's goals on the second held-out set (1 px noise, camera known)."""
+    best = min((m for m in METHODS if m != "mean"),
+               key=lambda m: results[m]["1px"]["camera_known"]["similarity_aligned"]["mean_mm"])
+    sim = lambda m: results[m]["1px"]["camera_known"]["similarity_aligned"]["mean_mm"]  # noqa: E731
+    main = "auto" if "auto" in results else "meshik"
+    rows = [(f"{main} similarity-aligned", sim(main), WIDE_GOAL_SIM_MM, "mm"),
+            (f"{main} / rbf similarity-aligned", sim(main) / sim("rbf"), WIDE_GOAL_SIM_VS_RBF, "ratio"),
+            (f"{main} given the true 3D landmarks", oracle[main]["mean_mm"], WIDE_GOAL_ORACLE_MM, "mm")]
+    if known is not None and main in known["ipd"]:
+        rows.append((f"{main} rigid with the known IPD", known["ipd"][main]["mean_mm"],
+                     WIDE_GOAL_KNOWN_SIZE_MM, "mm"))
+    out = []
+    for name, value, goal, unit in rows:
+        ok = value <= goal
+        mm = " mm" if unit == "mm" else ""
+        out.append({"name": name, "value": round(value, 4), "goal": goal, "unit": unit,
+                    "pass": bool(ok),
+                    "line": f"{'PASS' if ok else 'MISS'}  {name} at 1 px, camera known (wide set): "
+                            f"{value:.3f}{mm} (goal ≤ {goal:g}{mm}; best similarity-aligned: {best})"})
     return out
 
 
@@ -335,6 +514,28 @@ def markdown_table(doc: dict, similarity: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
+SET_TITLES = {"heldout": "first held-out set (training generator)",
+              _wide.NAME: "second held-out set (wide generator)"}
+
+
+def decomposition_table(docs: list[dict]) -> str:
+    """Markdown: per held-out set and method, the chain of :func:`decompose` (mm)."""
+    lines = ["| held-out set | method | rigid | similarity | size | depth | x, y | surface "
+             "(true landmarks) | size ratio | corr(size, true size) | landmark RMS x / y / z |",
+             "|" + "---|" * 11]
+    for d in docs:
+        dec = d["decomposition"]
+        lr = dec["landmark_rms_mm"]
+        for m, r in dec["methods"].items():
+            corr = "—" if r["corr_size_vs_true"] is None else f"{r['corr_size_vs_true']:.2f}"
+            lines.append(
+                f"| {d['heldout_set']} | {m} | {r['rigid_mm']:.2f} | {r['similarity_mm']:.2f} | "
+                f"{r['size']:.2f} | {r['depth']:.2f} | {r['xy']:.2f} | {r['surface']:.2f} | "
+                f"{r['size_ratio']['mean']:.3f} ± {r['size_ratio']['std']:.3f} | {corr} | "
+                f"{lr['x']:.2f} / {lr['y']:.2f} / {lr['z']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def table_markdown_file(doc: dict) -> str:
     p = doc["protocol"]
     out = [f"# FaceSketch reconstruction error on {p['subjects']} held-out faces", "",
@@ -353,6 +554,24 @@ def table_markdown_file(doc: dict) -> str:
         out += ["## Goals (1 px noise, camera known)", ""]
         out += [f"- {g['line']}" for g in doc["goals"]]
         out.append("")
+    wide = doc.get("wide")
+    if wide:
+        ws = wide["protocol"]["subjects"]
+        out += [f"## The second held-out set ({ws} faces, wide generator)", "",
+                "Generator: " + ", ".join(f"{k} {v}" for k, v in wide["generator"].items()), "",
+                "Rigid alignment:", "", markdown_table(wide),
+                "After similarity alignment:", "", markdown_table(wide, similarity=True),
+                "Given the true 3D landmarks: " + ", ".join(
+                    f"{m} {wide['oracle_landmarks'][m]['mean_mm']:.2f}" for m in METHODS) + " mm", ""]
+        if wide["goals"]:
+            out += [f"- {g['line']}" for g in wide["goals"]] + [""]
+    out += [f"## Where the error comes from ({doc['decomposition']['noise_px']:g} px, camera known)", "",
+            "rigid = size + depth + x, y + surface: size = rigid − similarity-aligned error; depth = "
+            "similarity-aligned − the error with the estimated landmarks' depth replaced by the "
+            "truth's; x, y = that − the error given the true landmarks (surface).", "",
+            decomposition_table([doc] + ([wide] if wide else [])),
+            "## With a known size (1 px, camera known; rigid alignment, mm)", "",
+            known_size_table([doc] + ([wide] if wide else []))]
     out += [f"Run time {doc['timings_s'].get('total_with_figures', doc['timings_s']['total']):.1f} s "
             f"({doc['timings_s']['reconstructions']} reconstructions).", ""]
     return "\n".join(out)
@@ -451,8 +670,8 @@ def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
     noises = [noise_key(s) for s in doc["protocol"]["noise_px"]]
     rows = list(METHODS) + [PARALLEL]
     labels = {PARALLEL: "meshik (parallel)"}
-    palette = {"meshik": "#1f77b4", "rbf": "#ff7f0e", "linear": "#2ca02c", "mean": "#7f7f7f",
-               PARALLEL: "#9ecae1"}
+    # the methods' colours come from the registry (options.METHOD; any method has one)
+    palette = {m: _options.METHOD.color(m, j) for j, m in enumerate(rows)} | {PARALLEL: "#9ecae1"}
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     width = 0.8 / len(rows)
     for ax, c in zip(axes, CAMERAS):
@@ -533,16 +752,116 @@ def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
     return written
 
 
+def write_decomposition_figure(runs: list[tuple[dict, dict]], out_dir: Path) -> Path:
+    """``docs/eval_decomposition.png``: per held-out set and method the rigid error split into
+    size / depth / x, y / surface (stacked bars), the reconstructed vs true face size (meshik),
+    and the landmark error per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    colors = {"surface": "#4c72b0", "xy": "#55a868", "depth": "#c44e52", "size": "#dd8452"}
+    labels = {"surface": "surface (given true landmarks)", "xy": "landmark x, y", "depth":
+              "landmark depth (z)", "size": "size"}
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.6), gridspec_kw={"width_ratios": [2.2, 1.2, 1]})
+    ax = axes[0]
+    ticks, names = [], []
+    y = 0.0
+    for d, a in runs:
+        auto_target = _surfaces.auto_method(a["rec"])
+        for m, r in d["decomposition"]["methods"].items():
+            if m == "auto":
+                continue  # the same bars as auto_method's, labelled below
+            left = 0.0
+            for part in ("surface", "xy", "depth", "size"):
+                w = max(r[part], 0.0)
+                ax.barh(y, w, left=left, color=colors[part],
+                        label=labels[part] if y == 0 else None, height=0.75)
+                if w > 0.25:
+                    ax.text(left + w / 2, y, f"{r[part]:.2f}", ha="center", va="center", fontsize=7,
+                            color="white")
+                left += w
+            ax.text(left + 0.05, y, f"{r['rigid_mm']:.2f} mm", va="center", fontsize=7.5)
+            ticks.append(y)
+            auto = " (auto)" if m == auto_target and "auto" in d["decomposition"]["methods"] else ""
+            names.append(f"{d['heldout_set']}: {m}{auto}")
+            y += 1.0
+        y += 0.6
+    ax.set_yticks(ticks)
+    ax.set_yticklabels(names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("mean per-vertex error (mm), rigid alignment")
+    ax.set_xlim(0, max(r["rigid_mm"] for d, _ in runs for r in d["decomposition"]["methods"].values()) * 1.18)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.45, -0.13), ncol=4, frameon=False)
+    ax.set_title("Where the error comes from (1 px, camera known)", fontsize=9)
+    ax.grid(axis="x", alpha=0.3)
+
+    ax = axes[1]
+    for (d, a), mk, col in zip(runs, ("o", "s"), ("#4c72b0", "#c44e52")):
+        ts, rs = a["true_size"], a["rec_size"]
+        r = d["decomposition"]["methods"]["meshik"]
+        corr = r["corr_size_vs_true"]
+        ax.scatter(ts, rs, s=14, marker=mk, color=col, alpha=0.8,
+                   label=f"{d['heldout_set']}: ratio {r['size_ratio']['mean']:.3f} ± "
+                         f"{r['size_ratio']['std']:.3f}, r = {corr if corr is None else round(corr, 2)}")
+    lo = min(min(a["true_size"].min(), a["rec_size"].min()) for _, a in runs) - 1
+    hi = max(max(a["true_size"].max(), a["rec_size"].max()) for _, a in runs) + 1
+    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+    ax.set_xlabel("true size (mm, RMS radius)")
+    ax.set_ylabel("reconstructed size (meshik)")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=6.5, loc="upper left", frameon=False)
+    ax.set_title("Size: reconstructed vs true", fontsize=9)
+
+    ax = axes[2]
+    width = 0.38
+    for j, ((d, _), col) in enumerate(zip(runs, ("#4c72b0", "#c44e52"))):
+        lr = d["decomposition"]["landmark_rms_mm"]
+        ax.bar(np.arange(3) + (j - 0.5) * width, [lr[k] for k in "xyz"], width, color=col,
+               label=d["heldout_set"])
+    ax.set_xticks(range(3))
+    ax.set_xticklabels(["x", "y", "z (depth)"])
+    ax.set_ylabel("3D landmark RMS error (mm), similarity-aligned")
+    ax.legend(fontsize=7, frameon=False)
+    ax.set_title("Landmark error per axis", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    n = [d["protocol"]["subjects"] for d, _ in runs]
+    fig.suptitle(f"Error decomposition on the two held-out sets ({' and '.join(map(str, n))} faces)",
+                 fontsize=10)
+    fig.tight_layout()
+    p = out_dir / "eval_decomposition.png"
+    fig.savefig(p, dpi=95)
+    plt.close(fig)
+    return p
+
+
 # ---------------------------------------------------------------- entry point
 def evaluate(model=None, out=None, n_subjects=None, quick=False, figures_dir=None,
-             progress=print) -> dict:
-    """Run, write results.json and table.md into ``out``, the figures into ``figures_dir``
-    (None: no figures); returns the results document."""
+             progress=print, data=None) -> dict:
+    """Run on both held-out sets, write results.json and table.md into ``out``, the figures
+    into ``figures_dir`` (None: no figures); returns the results document (the first set's
+    results at the top level, the second set's under ``wide``). ``data``: the open data, used
+    only when the model directory lacks the second set (it is then made and cached)."""
     t0 = time.perf_counter()
     doc, arrays = run(model, n_subjects, quick, progress)
+    wdoc, warrays = run(model, n_subjects, quick, progress, heldout=_wide.NAME, data=data,
+                        rec=arrays["rec"])
+    doc["wide"] = {k: wdoc[k] for k in ("heldout_set", "subjects", "results", "oracle_landmarks",
+                                        "decomposition", "known_size", "goals", "region_vertices")}
+    doc["wide"]["protocol"] = {"subjects": wdoc["protocol"]["subjects"],
+                               "noise_px": wdoc["protocol"]["noise_px"]}
+    doc["wide"]["generator"] = _wide.WideSettings().as_dict()
+    doc["timings_s"]["wide_total"] = wdoc["timings_s"]["total"]
     out = Path(out) if out else REPO_DIR / "build" / "evaluation"
     out.mkdir(parents=True, exist_ok=True)
-    figures = write_figures(doc, arrays, figures_dir) if figures_dir else []
+    figures = []
+    if figures_dir:
+        figures = write_figures(doc, arrays, figures_dir)
+        figures.append(write_decomposition_figure([(doc, arrays), (doc["wide"], warrays)],
+                                                  figures_dir))
     doc["figures"] = [str(p) for p in figures]
     doc["timings_s"]["total_with_figures"] = round(time.perf_counter() - t0, 3)
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
@@ -561,6 +880,19 @@ def evaluate(model=None, out=None, n_subjects=None, quick=False, figures_dir=Non
                  f"{sa['mean_mm']:.2f} mm vs rigid {k['mean_mm']:.2f} mm")
         progress("oracle (true 3D landmarks): " + ", ".join(
             f"{m} {doc['oracle_landmarks'][m]['mean_mm']:.2f}" for m in METHODS) + " mm")
+        w = doc["wide"]
+        progress(f"second held-out set ({w['protocol']['subjects']} faces, wide generator), rigid:")
+        progress(markdown_table(w))
+        progress("after similarity alignment:")
+        progress(markdown_table(w, similarity=True))
+        progress("oracle (true 3D landmarks): " + ", ".join(
+            f"{m} {w['oracle_landmarks'][m]['mean_mm']:.2f}" for m in METHODS) + " mm")
+        for g in w["goals"]:
+            progress(g["line"])
+        progress("where the error comes from (1 px, camera known; mm):")
+        progress(decomposition_table([doc, w]))
+        progress("with a known size (rigid, mm):")
+        progress(known_size_table([doc, w]))
         for p in figures:
             progress(f"wrote {p}")
         progress(f"wrote {out / 'results.json'} and {out / 'table.md'}")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paths import data_dir
+from ..core.paths import data_dir
 
 #: MakeHuman base-mesh units (decimetres) to millimetres.
 HM08_TO_MM = 100.0

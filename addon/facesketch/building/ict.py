@@ -32,9 +32,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.sparse.linalg import splu
-from scipy.spatial import cKDTree
 
-from .paths import data_dir as _data_dir
+from ..core import nonrigid as _nr
+from ..core.paths import data_dir as _data_dir
 
 #: ICT face area: vertices [0:9409], polygons [0:9230] of generic_neutral_mesh.obj (README).
 ICT_FACE_VERTICES = 9409
@@ -183,123 +183,19 @@ def read_ict_triangles(data_dir: os.PathLike | str | None, n_polygons: int) -> n
 
 
 # ---------------------------------------------------------------------------------------------
-# geometry helpers
+# geometry helpers: the generic registration code lives in facesketch.core.nonrigid (runtime);
+# the private names stay for the callers (expressions.py) and the ICT settings above.
 
-
-def umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
-    """Similarity (s, R, t) minimising sum w |s R src + t - dst|^2 (Umeyama 1991)."""
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, np.float64)
-    w = w / w.sum()
-    ms, md = w @ src, w @ dst
-    a, b = src - ms, dst - md
-    cov = (b * w[:, None]).T @ a
-    u, sig, vt = np.linalg.svd(cov)
-    d = np.ones(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        d[2] = -1.0
-    rot = (u * d) @ vt
-    var = (w * (a ** 2).sum(1)).sum()
-    s = float((sig * d).sum() / var)
-    return s, rot, md - s * rot @ ms
-
-
-def _tri_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-
-
-def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area weighted
-    vn = np.zeros_like(v)
-    for j in range(3):
-        np.add.at(vn, f[:, j], n)
-    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
-
-
-def _orient_front(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Flip the triangles if their normals point into the head (face looks toward +Z)."""
-    n = _tri_normals(v, f)
-    front = v[f].mean(1)[:, 2] > np.median(v[:, 2])
-    return f if n[front, 2].sum() >= 0 else f[:, ::-1].copy()
-
-
-def closest_points_on_triangles(p, a, b, c):
-    """Closest point of each p on triangle (a, b, c) (all ``(..., 3)``; Ericson's regions).
-    Returns (point, barycentric weights ``(..., 3)``)."""
-    ab, ac = b - a, c - a
-    ap, bp, cp = p - a, p - b, p - c
-    dot = lambda x, y: np.einsum("...i,...i->...", x, y)  # noqa: E731
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    eps = 1e-30
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = va + vb + vc
-        den = np.where(np.abs(den) < eps, eps, den)
-        v, w = vb / den, vc / den
-        bary = np.stack([1 - v - w, v, w], -1)
-
-        def put(mask, b0, b1, b2):
-            nonlocal bary
-            new = np.stack(np.broadcast_arrays(b0, b1, b2), -1)
-            bary = np.where(mask[..., None], new, bary)
-
-        zero = np.zeros_like(d1)
-        one = np.ones_like(d1)
-        # reverse of Ericson's test order so that the earlier tests win
-        t = (d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), eps)
-        put((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), zero, 1 - t, t)  # edge BC
-        t = d2 / np.where(np.abs(d2 - d6) < eps, eps, d2 - d6)
-        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), 1 - t, zero, t)  # edge AC
-        put((d6 >= 0) & (d5 <= d6), zero, zero, one)  # vertex C
-        t = d1 / np.where(np.abs(d1 - d3) < eps, eps, d1 - d3)
-        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), 1 - t, t, zero)  # edge AB
-        put((d3 >= 0) & (d4 <= d3), zero, one, zero)  # vertex B
-        put((d1 <= 0) & (d2 <= 0), one, zero, zero)  # vertex A
-    bary = np.clip(np.nan_to_num(bary), 0.0, 1.0)
-    bary /= bary.sum(-1, keepdims=True)
-    q = bary[..., :1] * a + bary[..., 1:2] * b + bary[..., 2:] * c
-    return q, bary
-
-
-class _Surface:
-    """Closest-point queries on a triangle mesh (k nearest centroids as candidates)."""
-
-    def __init__(self, verts: np.ndarray, tris: np.ndarray, k: int = 24):
-        self.v, self.f = verts, tris
-        self.k = min(k, len(tris))
-        self.tree = cKDTree(verts[tris].mean(1))
-        self.normals = _tri_normals(verts, tris)
-        # boundary edges (used by one triangle): flag per (triangle, opposite corner)
-        e = np.sort(np.stack([tris[:, [1, 2]], tris[:, [2, 0]], tris[:, [0, 1]]], 1), -1)
-        flat = e.reshape(-1, 2)
-        _, inv, cnt = np.unique(flat, axis=0, return_inverse=True, return_counts=True)
-        self.edge_boundary = (cnt[inv.ravel()] == 1).reshape(-1, 3)  # opposite corner j
-
-    def query(self, p: np.ndarray):
-        _, cand = self.tree.query(p, k=self.k)
-        cand = cand.reshape(len(p), -1)
-        a, b, c = (self.v[self.f[cand, j]] for j in range(3))
-        q, bary = closest_points_on_triangles(p[:, None, :], a, b, c)
-        d = np.linalg.norm(q - p[:, None, :], axis=-1)
-        best = np.argmin(d, axis=1)
-        r = np.arange(len(p))
-        tri = cand[r, best]
-        bary = bary[r, best]
-        on_edge = bary < 1e-6  # corner j weight 0 -> on the edge opposite j
-        boundary = (on_edge & self.edge_boundary[tri]).any(1)
-        return tri, bary, q[r, best], d[r, best], boundary
-
-
-def _laplacian(n: int, tris: np.ndarray):
-    """Combinatorial graph Laplacian (D - A) and the edge list with lengths' index pairs."""
-    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
-    e = np.unique(np.sort(e, 1), axis=0)
-    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    adj = (adj + adj.T).tocsr()
-    deg = np.asarray(adj.sum(1)).ravel()
-    return (sp.diags(deg) - adj).tocsr(), e, deg
+_ICT_FIT = _nr.FitSettings(stiffness=STIFFNESS, iters_per_stiffness=ITERS_PER_STIFFNESS,
+                           landmark_weight=LANDMARK_WEIGHT, min_normal_cos=MIN_NORMAL_COS,
+                           max_corr_dist=MAX_CORR_DIST_MM)
+umeyama = _nr.umeyama
+closest_points_on_triangles = _nr.closest_points_on_triangles
+_tri_normals = _nr.tri_normals
+_vertex_normals = _nr.vertex_normals
+_orient_front = _nr.orient_front
+_Surface = _nr.Surface
+_laplacian = _nr.laplacian
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,28 +214,8 @@ def _template_landmarks(template):
 
 
 def _nonrigid_fit(x0, tris, surf, lm_v, lm_target, lm_w, lap):
-    """Non-rigid ICP (see module doc). Returns the fitted vertices."""
-    n = len(x0)
-    ltl = (lap.T @ lap).tocsc()
-    lap_x0 = ltl @ x0
-    x = x0.copy()
-    lm_weight = np.zeros(n)
-    np.add.at(lm_weight, lm_v, LANDMARK_WEIGHT * lm_w)
-    lm_rhs = np.zeros_like(x0)
-    np.add.at(lm_rhs, lm_v, (LANDMARK_WEIGHT * lm_w)[:, None] * lm_target)
-    is_lm = lm_weight > 0
-    for stiff in STIFFNESS:
-        for _ in range(ITERS_PER_STIFFNESS):
-            tri, _, q, d, boundary = surf.query(x)
-            vn = _vertex_normals(x, tris)
-            ok = (~boundary) & ((vn * surf.normals[tri]).sum(1) > MIN_NORMAL_COS)
-            ok &= d < max(4.0 * stiff, 3.0 * MAX_CORR_DIST_MM)
-            ok &= ~is_lm
-            wd = ok.astype(np.float64)
-            a = (stiff * ltl + sp.diags(wd + lm_weight)).tocsc()
-            rhs = stiff * lap_x0 + wd[:, None] * q + lm_rhs
-            x = splu(a).solve(rhs)
-    return x
+    """Non-rigid ICP (see module doc) with the ICT settings. Returns the fitted vertices."""
+    return _nr.nonrigid_fit(x0, tris, surf, lm_v, lm_target, lm_w, lap, _ICT_FIT)
 
 
 def _extension(lap: sp.csr_matrix, covered: np.ndarray):

@@ -29,6 +29,11 @@ crease_deg         130 .. 150                 120 .. 128  or  152 .. 160
 smooth_px_1024     4 .. 10                    0 .. 2  or  12 .. 16
 =================  =========================  ===========================================
 
+The ``creases`` sampler (issue 15's renderer-made style-shifted held-out set) draws sizes
+{640, 1024}, field_fraction 0.35 .. 0.50, crease_deg 160 .. 166 (many more crease lines),
+the train line width and smoothing, and no outer lip border (``"lip_border": false`` in its
+styles); the other ranges are the train ones.
+
 (*) 0.8 .. 1.2 only for 1280-pixel images; 640-pixel ones draw from 3.3 .. 4.5.
 
 ``focal_px = field_fraction * size * distance_mm / 200``: a 200 mm wide field at the model
@@ -37,7 +42,11 @@ The face is rotated about the model origin by R = Rz(roll) Rx(pitch) Ry(yaw) (mo
 right-handed: yaw about +Y turns the face toward its left, pitch about +X tips the forehead
 toward the camera, roll about the viewing axis +Z turns it counter-clockwise in the image), and
 the camera sits at (0, 0, distance_mm) looking along -Z (``project_points``). Every style draws
-the lip border and the two brows as edge-marked feature strokes (``feature_loops``).
+the lip border and the two brows as edge-marked feature strokes (``feature_loops``); a
+sampler with ``lip_border`` below 1 (``creases``) leaves the lip border out of that share of its
+renders (recorded as ``"lip_border"`` in the style). Training with the lip border in half of the
+renders was measured (issue 15) and not kept: 4.5 → 3.6 % on ``creases`` but 3.3 → 4.2 % on
+``broken`` and one failure at confidence 1.0.
 
 **Manifest** (``out_dir/manifest.json``)::
 
@@ -89,8 +98,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import landmark_file as _lf
-from .paths import REPO_DIR, model_dir as _model_dir
+from ..core import landmark_file as _lf
+from ..core.paths import REPO_DIR, model_dir as _model_dir
 
 FORMAT = "facesketch.sketch_set"
 VERSION = 1
@@ -132,6 +141,10 @@ class StyleRanges:
     #: Images smaller than this draw from line_px_1024[1:] only (the first interval is too
     #: thin for them: below MIN_LINE_PX); None: no restriction.
     thin_line_min_size: int | None = None
+    #: Probability that the outer lip border is drawn as an edge-marked stroke (the brows always
+    #: are); below 1 each style draws it (after every other parameter) and records
+    #: ``"lip_border"``.
+    lip_border: float = 1.0
 
     def sample(self, rng: np.random.Generator) -> dict:
         """One style: every parameter render_sketches.py needs, plus the sampled nominals."""
@@ -153,7 +166,9 @@ class StyleRanges:
                 "line_px_1024": line, "line_px": max(MIN_LINE_PX, line * scale),
                 "crease_deg": crease,
                 "smooth_px_1024": smooth, "smooth_px": smooth * scale,
-                "sampling_px": SAMPLING_PX_1024 * scale}
+                "sampling_px": SAMPLING_PX_1024 * scale,
+                **({} if self.lip_border >= 1 else
+                   {"lip_border": bool(self.lip_border > 0 and rng.random() < self.lip_border)})}
 
 
 def _uniform(rng: np.random.Generator, iv: Interval) -> float:
@@ -177,10 +192,19 @@ HELDOUT = StyleRanges(
     line_px_1024=((0.8, 1.2), (3.3, 4.5)), crease_deg=((120.0, 128.0), (152.0, 160.0)),
     smooth_px_1024=((0.0, 2.0), (12.0, 16.0)), thin_line_min_size=1280)
 
-#: The two style samplers.
-STYLES: dict[str, StyleRanges] = {"train": TRAIN, "heldout": HELDOUT}
-#: Mixed into the seed so the two samplers draw different streams for the same seed.
-STYLE_CODE = {"train": 1, "heldout": 2}
+#: A style-shifted held-out renderer style (issue 15, evaluation only): about 3 times the
+#: crease lines (lid folds, nasolabial folds, lip creases: lines that carry no landmark), no outer
+#: lip border, a wider framing (the face fills 35-50 % of the width).
+CREASES = StyleRanges(
+    name="creases", sizes=(640, 1024), distance_mm=(450.0, 1000.0),
+    field_fraction=(0.35, 0.5), yaw_deg=(-5.0, 5.0), pitch_deg=(-5.0, 5.0), roll_deg=(-3.0, 3.0),
+    line_px_1024=((1.5, 3.0),), crease_deg=((160.0, 166.0),), smooth_px_1024=((4.0, 10.0),),
+    lip_border=0.0)
+
+#: The style samplers.
+STYLES: dict[str, StyleRanges] = {"train": TRAIN, "heldout": HELDOUT, "creases": CREASES}
+#: Mixed into the seed so the samplers draw different streams for the same seed.
+STYLE_CODE = {"train": 1, "heldout": 2, "creases": 3}
 
 
 def style_rng(style: str, seed: int, subject: int, variant: int) -> np.random.Generator:
@@ -198,13 +222,14 @@ def sample_style(style: str, seed: int, subject: int, variant: int) -> dict:
 
 
 # ---------------------------------------------------------------- geometry
-def feature_loops(ids: Sequence[int]) -> list[dict]:
+def feature_loops(ids: Sequence[int], lip_border: bool = True) -> list[dict]:
     """Pen strokes along the lip border and the brows (landmarks83.json order), as drawn by
-    tools/make_example.py: the outer lip ring closed; each brow as two open strokes meeting at
-    its outer end (upper edge inwards, lower edge outwards), its inner head left open."""
+    tools/make_example.py: the outer lip ring closed (unless ``lip_border`` is False); each brow
+    as two open strokes meeting at its outer end (upper edge inwards, lower edge outwards), its
+    inner head left open."""
     ids = [int(i) for i in ids]
     brow_l, brow_r, mouth = ids[16:26], ids[26:36], ids[48:60]
-    loops = [{"vertices": mouth, "closed": True}]
+    loops = [{"vertices": mouth, "closed": True}] if lip_border else []
     for b in (brow_l, brow_r):
         loops.append({"vertices": b[0:5], "closed": False})
         loops.append({"vertices": [b[0]] + b[9:4:-1], "closed": False})
@@ -275,10 +300,10 @@ def build_jobs(items: Sequence[dict], obj_paths: dict[int, str], out_dir: os.Pat
     if len(ids) != NUM_LANDMARKS:
         raise ValueError(f"expected {NUM_LANDMARKS} landmark vertices, got {len(ids)}")
     out = Path(out_dir).resolve()
-    loops = feature_loops(ids)
     jobs = []
     for it in items:
         st = it["style"]
+        loops = feature_loops(ids, lip_border=st.get("lip_border", True))
         jobs.append({"obj": str(obj_paths[it["subject"]]),
                      "out": str(out / it["image"]), "landmarks_out": str(out / it["landmarks"]),
                      "size": int(st["size"]), "distance_mm": float(st["distance_mm"]),
@@ -542,7 +567,7 @@ def load_split(model_dir: os.PathLike | str | None, split: str):
     ``mean_face.obj``. Needs neither bpy nor the native module."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r} (expected train or heldout)")
-    from .obj import read_obj
+    from ..core.obj import read_obj
 
     d = _model_dir(model_dir)
     ds = d / "dataset"
@@ -617,7 +642,7 @@ def render_sketch_set(model_dir: os.PathLike | str | None, split: str,
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="facesketch-sketches-") as tmp:
         tmp = Path(tmp)
-        from .obj import write_obj
+        from ..core.obj import write_obj
 
         obj_paths = {}
         for s in sorted({it["subject"] for it in items}):

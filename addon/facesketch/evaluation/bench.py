@@ -8,8 +8,8 @@ import time
 
 import numpy as np
 
-from . import reconstruct as _rec
-from . import images as _images
+from ..core import reconstruct as _rec
+from ..core import images as _images
 
 
 def _median_ms(fn, repeat: int) -> float:
@@ -48,7 +48,7 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
                  _median_ms(lambda: fs.load_statistical_model(str(rec.model_file)), max(3, repeat // 3))))
     held = np.load(rec.model_dir / "dataset" / "heldout_vertices.npy")
     x = held[0][rec.landmark_vertices]
-    from . import landmark_file
+    from ..core import landmark_file
 
     f = 0.7 * 1024 * 650 / 200
     cam = fs.Camera(fs.Projection.PERSPECTIVE, f, (512.0, 512.0), 1024, 1024)
@@ -75,8 +75,8 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     if scaling:
         rows.extend(_scaling(rec, repeat))
     if build:
-        from . import dataset
-        from .paths import data_dir
+        from ..building import dataset
+        from ..core.paths import data_dir
 
         with tempfile.TemporaryDirectory() as tmp:
             report = dataset.build(data=data_dir(data), out=tmp, progress=None)
@@ -91,11 +91,11 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
 def _detect_rows(rec, repeat: int) -> list[tuple[str, float]]:
     """Landmark detection on the bundled 1024 x 1024 example sketch (when the model has a
     detector): the whole call from the PNG file, and the search alone on the decoded image."""
-    from .paths import project_data_dir
+    from ..core.paths import project_data_dir
 
     if not rec.model.has_detector:
         return [("detect (no detector in the model)", float("nan"))]
-    from .detect import Detector
+    from ..core.detect import Detector
 
     det = Detector(statistical_model=rec.model)
     sketch = project_data_dir() / "example" / "sketch.png"
@@ -106,8 +106,8 @@ def _detect_rows(rec, repeat: int) -> list[tuple[str, float]]:
 
 def _texture_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
     """Texture search + Poisson blending at 1024^2, the cartoon surface and texture."""
-    from . import cartoon
-    from .paths import project_data_dir
+    from ..core import cartoon
+    from ..core.paths import project_data_dir
 
     rows = []
     t0 = time.perf_counter()
@@ -134,7 +134,7 @@ def _head_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
     """The head output (issue 13): its geometry re-solve (the live-update share) and the whole
     head step at 1024^2 (geometry, parts, head texture, expressions), warm. Skipped, with a
     row saying so, when the bundle has no head assets."""
-    from . import head
+    from ..core import head
 
     try:
         hm = head.head_model(rec)
@@ -253,7 +253,7 @@ def cold(repeat: int = 7, batch_size: int = 500, model: str | None = None) -> di
 
     from pathlib import Path
 
-    from .paths import REPO_DIR
+    from ..core.paths import REPO_DIR
 
     example = REPO_DIR / "data" / "example"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}

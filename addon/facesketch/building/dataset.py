@@ -18,6 +18,8 @@ Outputs (``out`` directory, all regenerated, never committed)::
     mean_face.obj             the mean face (template topology, UVs)
     dataset/subjects.json     labels and parameters of every subject (train and held-out)
     dataset/train_vertices.npy, dataset/heldout_vertices.npy   #N by #V by 3 (mm)
+    dataset/heldout_wide_vertices.npy, dataset/heldout_wide.json  the second held-out set
+                              (:mod:`.wide_heldout`: a wider generator configuration)
     dataset/textures/<id>.png per-subject textures (template UV layout)
     build_report.json         timings, counts, registration error
 """
@@ -34,14 +36,16 @@ from typing import Callable
 import numpy as np
 
 from . import ict as _ict
-from . import landmarks83 as _lm
+from ..core import landmarks83 as _lm
 from . import makehuman as _mh
-from . import native as _native
-from . import obj as _obj
+from . import wide_heldout as _wide
+from ..core import native as _native
+from ..core import obj as _obj
 from . import template as _template
-from .paths import data_dir as _data_dir, project_data_dir
-from .reconstruct import ETHNICITIES, GENDERS
-from . import images as _images
+from ..core.paths import data_dir as _data_dir, project_data_dir
+from ..core import options as _options
+from ..core import images as _images
+from ..core import skin_tone as _skin_tone
 
 #: MakeHuman skin folder names per ethnicity label.
 SKIN_RACE = {"european": "caucasian", "african": "african", "asian": "asian"}
@@ -54,7 +58,18 @@ TEXTURE_REGIONS = (("eyes", ("eye_left", "eye_right")), ("brows", ("brow_left", 
 
 @dataclass
 class BuildSettings:
-    """Everything that determines the dataset; the defaults are the documented ones."""
+    """Everything that determines the dataset. The field defaults are the paper configuration
+    (``CONFIGS["paper"]``: 100 subjects, the paper's count, ``build-model``'s default);
+    ``CONFIGS["wide"]`` is the 600-subject wider population (``--config wide``, README).
+
+    The training generator: ``modifier_amplitude`` / ``modifier_fraction`` (each face modifier
+    used with that probability at N(0, amplitude^2)), ``ethnic_dominant`` and ``gender_spread``
+    (mixed ethnicity / gender weights, :func:`.makehuman.sample_subject`), muscle and weight slider
+    ranges, ``asym_amplitude`` (> 0: asymmetric faces with the asym targets) and ``identity_sd``.
+    ``texture_count``: only the first that many training subjects get a texture of their own
+    (0: all); each further subject shares the texture (skin, tone) of the textured subject of its
+    gender x ethnicity nearest in age, so a larger shape population does not enlarge the bundle.
+    The first held-out set is always drawn with the paper's generator (:data:`HELDOUT_GENERATOR`)."""
 
     train_seed: int = 1
     heldout_seed: int = 2
@@ -70,9 +85,46 @@ class BuildSettings:
     skin_tone_components: int = 10
     landmark_variance: float = 0.95
     deformation_variance: float = 0.95
+    modifier_fraction: float = 0.5
+    ethnic_dominant: tuple = (0.75, 1.0)
+    gender_spread: float = 0.15
+    muscle_range: tuple = (0.35, 0.65)
+    weight_range: tuple = (0.35, 0.65)
+    asym_amplitude: float = 0.0
+    texture_count: int = 0
 
     def as_dict(self) -> dict:
-        return dict(self.__dict__)
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+    def population_kw(self) -> dict:
+        """The keyword arguments of :func:`.makehuman.sample_population` for the training set."""
+        return {"modifier_amplitude": self.modifier_amplitude, "symmetric": self.asym_amplitude <= 0,
+                "modifier_fraction": self.modifier_fraction, "asym_amplitude": self.asym_amplitude,
+                "ethnic_dominant": tuple(self.ethnic_dominant), "gender_spread": self.gender_spread,
+                "muscle_range": tuple(self.muscle_range), "weight_range": tuple(self.weight_range)}
+
+
+#: The build configurations (``build-model --config NAME``): "paper" (the default) reproduces
+#: the 100-subject set of the paper's size; "wide" is the 600-subject wider population, better on
+#: the second held-out set and worse on the first (README "Issue 14").
+DEFAULT_CONFIG = "paper"
+CONFIGS = {
+    "wide": BuildSettings(train_count=600, train_female=300, modifier_amplitude=0.4,
+                             modifier_fraction=1.0, ethnic_dominant=(0.5, 1.0), gender_spread=0.3,
+                             muscle_range=(0.15, 0.85), weight_range=(0.15, 0.85),
+                             asym_amplitude=0.3, identity_sd=1.0, deformation_variance=0.5,
+                             texture_count=100),
+    "paper": BuildSettings(),
+}
+#: The first held-out set's generator: the paper configuration's, whatever the training config.
+HELDOUT_GENERATOR = BuildSettings()
+
+
+def config(name: str) -> BuildSettings:
+    """A copy of build configuration ``name``; ValueError naming it and the known ones."""
+    if name not in CONFIGS:
+        raise ValueError(f"unknown build configuration {name!r} (expected {', '.join(CONFIGS)})")
+    return BuildSettings(**{k: v for k, v in CONFIGS[name].__dict__.items()})
 
 
 @dataclass
@@ -122,24 +174,36 @@ def skin_blend(age_years: float) -> list[tuple[str, float]]:
 
 
 def forehead_triangles(tmpl: _template.Template, landmarks: list[dict]) -> np.ndarray:
-    """Triangles of the forehead patch used for the skin tone (paper section 4): above the brows
-    by 10 mm, below the template's top by 25 mm, and between the inner eye corners' x +- 60%
-    of the inter-ocular distance."""
-    v = tmpl.vertices
+    """Triangles of the forehead patch used for the skin tone (paper section 4) on the template:
+    skin_tone.forehead_triangles, the one definition the texture synthesis uses too."""
     idx = {e["name"]: e["template_vertex"] for e in landmarks}
-    brow_top = max(v[e["template_vertex"], 1] for e in landmarks if e["region"].startswith("brow"))
-    iod = abs(v[idx["eye_left_0"], 0] - v[idx["eye_right_0"], 0])
-    centroid = v[tmpl.triangles].mean(axis=1)
-    sel = ((centroid[:, 1] > brow_top + 10.0) & (centroid[:, 1] < v[:, 1].max() - 25.0)
-           & (np.abs(centroid[:, 0]) < 0.3 * iod))
-    if sel.sum() < 10:
-        raise ValueError("forehead patch is empty: check the template and landmarks")
-    return np.flatnonzero(sel)
+    brows = [e["template_vertex"] for e in landmarks if e["region"].startswith("brow")]
+    return _skin_tone.forehead_triangles(tmpl.vertices, tmpl.triangles, brows,
+                                         idx["eye_left_0"], idx["eye_right_0"])
 
 
 def _apply_tone(img: np.ndarray, gain: float, cast: np.ndarray) -> np.ndarray:
     out = img.copy()
     out[..., :3] = np.clip(img[..., :3] * (gain * cast)[None, None, :], 0.0, 1.0)
+    return out
+
+
+def texture_sources(train: list[Subject], texture_count: int) -> dict[str, str]:
+    """subject id -> the id of the textured subject whose texture it shares, for the training
+    subjects after the first ``texture_count`` (0: none share): the textured subject of the same
+    gender x ethnicity nearest in age (ties: the first). A subject of a group without a textured
+    one keeps its own texture (and becomes textured)."""
+    if texture_count <= 0 or texture_count >= len(train):
+        return {}
+    textured = list(train[:texture_count])
+    out = {}
+    for x in train[texture_count:]:
+        cands = [y for y in textured if (y.shape.gender_label, y.shape.ethnicity_label)
+                 == (x.shape.gender_label, x.shape.ethnicity_label)]
+        if not cands:
+            textured.append(x)
+            continue
+        out[x.subject_id] = min(cands, key=lambda y: abs(y.shape.age_years - x.shape.age_years)).subject_id
     return out
 
 
@@ -151,7 +215,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
           settings: BuildSettings | None = None,
           progress: Callable[[str], None] | None = print) -> dict:
     """Build dataset and model; returns the build report (also written to build_report.json)."""
-    from .paths import model_dir
+    from ..core.paths import model_dir
 
     s = settings or BuildSettings()
     data = Path(_data_dir(data))
@@ -184,18 +248,19 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     transfer = _ict.register_ict(tmpl, data)
     t0 = lap("ict_registration", t0)
 
-    train_shapes = _mh.sample_population(s.train_seed, s.train_count, s.train_female,
-                                         modifier_amplitude=s.modifier_amplitude, data=data)
+    train_shapes = _mh.sample_population(s.train_seed, s.train_count, s.train_female, data=data,
+                                         **s.population_kw())
     held_shapes = _mh.sample_population(s.heldout_seed, s.heldout_count, s.heldout_female,
-                                        modifier_amplitude=s.modifier_amplitude, data=data)
+                                        data=data, **HELDOUT_GENERATOR.population_kw())
     t0 = lap("makehuman_shapes", t0)
 
     subjects: list[Subject] = []
-    for split, shapes, seed in (("train", train_shapes, s.train_seed),
-                                ("heldout", held_shapes, s.heldout_seed)):
+    for split, shapes, seed, sd in (("train", train_shapes, s.train_seed, s.identity_sd),
+                                    ("heldout", held_shapes, s.heldout_seed,
+                                     HELDOUT_GENERATOR.identity_sd)):
         rng = np.random.default_rng([seed, 7919])
         for shp in shapes:
-            c = rng.normal(0.0, s.identity_sd, transfer.modes.shape[0])
+            c = rng.normal(0.0, sd, transfer.modes.shape[0])
             verts = shp.vertices + np.tensordot(c, transfer.modes, axes=1)
             # Keep the subject symmetric in the same way MakeHuman shapes are: ICT identities are
             # not, and the asymmetry is real, so it is kept (no mirror averaging).
@@ -208,6 +273,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
                 skin={"brackets": [[b, round(w, 4)] for b, w in blend], "variant": variant,
                       "ethnicity": SKIN_RACE[shp.ethnicity_label], "gender": shp.gender_label},
                 tone={"gain": round(gain, 5), "cast": [round(float(x), 5) for x in cast]}))
+    share = texture_sources([x for x in subjects if x.split == "train"], s.texture_count)
     t0 = lap("identity_modes", t0)
 
     # Textures: each skin image resampled once into the template layout, then blended per subject.
@@ -230,6 +296,8 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     fh_mask = np.isin(tri_id, fh_tris) & inside
     mean_tex = np.zeros((size, size, 3), np.float64)
     for sub in subjects:
+        if sub.subject_id in share:
+            continue
         img = np.zeros((size, size, 3), np.float32)
         for bracket, w in sub.skin["brackets"]:
             img += w * skin_texture(skin_image_path(data, bracket, sub.shape.ethnicity_label,
@@ -239,7 +307,11 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
         _images.write_image(img, tex_dir / f"{sub.subject_id}.png", level=6)
         if sub.split == "train":
             mean_tex += img
-    mean_tex /= sum(1 for x in subjects if x.split == "train")
+    mean_tex /= sum(1 for x in subjects if x.split == "train" and x.subject_id not in share)
+    by_id = {x.subject_id: x for x in subjects}
+    for sub_id, src in share.items():
+        x, y = by_id[sub_id], by_id[src]
+        x.skin, x.tone, x.forehead_rgb = y.skin, y.tone, y.forehead_rgb
     _images.write_image(mean_tex.astype(np.float32), out / "mean_texture.png", level=6)
     t0 = lap("textures", t0)
 
@@ -258,8 +330,8 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
         vertices=train_v.reshape(len(train), -1), triangles=tri, uv=tmpl.uv,
         landmark_vertices=[int(i) for i in lm_vertices],
         landmark_names=[e["name"] for e in landmarks], regions=regions,
-        gender=[GENDERS.index(x.shape.gender_label) for x in train],
-        ethnicity=[ETHNICITIES.index(x.shape.ethnicity_label) for x in train],
+        gender=[_options.GENDER.words.index(x.shape.gender_label) for x in train],
+        ethnicity=[_options.ETHNICITY.words.index(x.shape.ethnicity_label) for x in train],
         age=np.array([x.shape.age_years for x in train]),
         tones=np.stack([x.forehead_rgb for x in train]),
         landmark_variance=s.landmark_variance, deformation_variance=s.deformation_variance,
@@ -270,6 +342,8 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     ds = out / "dataset"
     np.save(ds / "train_vertices.npy", train_v)
     np.save(ds / "heldout_vertices.npy", held_v)
+    wide_subjects, wide_v = _wide.generate(transfer, data)
+    _wide.write(ds, wide_subjects, wide_v)
     doc = {"format": "facesketch.dataset", "version": 1, "settings": s.as_dict(),
            "landmark_vertices": [int(i) for i in lm_vertices], "subjects": []}
     for x in subjects:
@@ -279,7 +353,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
                       "identity_coefficients": [round(float(c), 5) for c in x.identity],
                       "skin": x.skin, "tone": x.tone,
                       "forehead_rgb": [round(float(c), 5) for c in x.forehead_rgb],
-                      "texture": f"textures/{x.subject_id}.png",
+                      "texture": f"textures/{share.get(x.subject_id, x.subject_id)}.png",
                       "landmarks3d": np.round(x.vertices[lm_vertices], 4).tolist()})
         doc["subjects"].append(entry)
     (ds / "subjects.json").write_text(json.dumps(doc, indent=1) + "\n")

@@ -29,7 +29,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .paths import PACKAGE_DIR, REPO_DIR
+from ..core.paths import PACKAGE_DIR, REPO_DIR
 
 EXTENSION_SRC = REPO_DIR / "addon" / "extension"
 #: The project's own data files the runtime reads (copied into the wheel's facesketch/data).
@@ -98,11 +98,18 @@ def core_modules(build_dir: os.PathLike | str | None = None) -> dict[str, Path]:
     return mods
 
 
+#: Subpackages of facesketch that are not the runtime (model building, evaluation and bench):
+#: the wheels, and so the extension, leave them out.
+NOT_SHIPPED = ("building", "evaluation")
+
+
 def _package_entries() -> list[tuple[str, Path]]:
-    """(archive name, source) of the facesketch package: Python files and project data."""
+    """(archive name, source) of the facesketch runtime: Python files (not NOT_SHIPPED) and
+    project data."""
     entries = []
     for p in sorted(PACKAGE_DIR.rglob("*.py")):
-        if "__pycache__" not in p.parts:
+        rel = p.relative_to(PACKAGE_DIR)
+        if "__pycache__" not in p.parts and rel.parts[0] not in NOT_SHIPPED:
             entries.append((f"facesketch/{p.relative_to(PACKAGE_DIR).as_posix()}", p))
     data = REPO_DIR / "data"
     for name in DATA_FILES:
@@ -214,7 +221,7 @@ def extension_tool(blender: str | None = None) -> list[str]:
 
 
 def _bundle_dir(model) -> Path:
-    from . import bundle as _bundle
+    from ..core import bundle as _bundle
 
     return _bundle.ModelBundle.open(_bundle.resolve(model)).root
 
