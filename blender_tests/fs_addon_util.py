@@ -175,3 +175,31 @@ def reconstruct_example(c):
     c.equal(bpy.ops.facesketch.load_landmarks(filepath=str(EXAMPLE / "sketch_landmarks.json")),
             {'FINISHED'}, "load_landmarks")
     c.equal(bpy.ops.facesketch.reconstruct(), {'FINISHED'}, "reconstruct")
+
+
+
+def captured(call):
+    """call()'s result and what it printed, as lines (stdout and stderr, at the file
+    descriptors: a background Blender prints an operator's reports there, and the glTF
+    exporter's log handler writes to the streams it was made with)."""
+    import tempfile
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile(mode="w+") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            r = call()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+        f.seek(0)
+        text = f.read()
+    print(text)
+    return r, text.splitlines()

@@ -39,6 +39,7 @@ cube = bpy.data.objects.get("Cube")
 c.check(cube is not None and cube.visible_get(), "the default scene has no visible Cube")
 c.equal(op.import_sketch(filepath=str(EXAMPLE / "sketch.png")), {'FINISHED'}, "import_sketch")
 c.check(cube is None or not cube.visible_get(), "the default cube still hides the sketch")
+c.check(cube is None or cube.hide_render, "the default cube still shows in renders")
 c.check(cube is None or cube.name in bpy.data.objects, "the cube was deleted, not hidden")
 c.check(op.place_landmarks.poll(), "place_landmarks still greyed out with a sketch")
 c.check(not op.reconstruct.poll(), "reconstruct not greyed out without landmarks")
@@ -137,4 +138,27 @@ c.check(sketch.show_in_front, "sketch in front")
 s.sketch_opacity = 0.4
 c.check(abs(sketch.color[3] - 0.4) < 1e-6 and sketch.use_empty_image_alpha, "sketch opacity")
 s.face_display = 'XRAY'  # no 3D view in background mode: must not fail
+
+# tooltips: every setting the panels show says what it does
+props = s.bl_rna.properties
+for name in ("cartoon_mode", "cartoon_color", "method", "projection", "face_display",
+             "cartoon_object", "gender", "ethnicity", "cartoon_weight"):
+    c.check(len(props[name].description) > 20, f"{name}: tooltip {props[name].description!r}")
+c.check("colour" in props["cartoon_weight"].description,
+        "the Weight tooltip does not say 0 keeps the CS-face's colour")
+# Import CS-Face of an image: named as not an OBJ
+try:
+    r = op.import_cs_face(filepath=str(EXAMPLE / "sketch.png"))
+except RuntimeError as exc:
+    r = str(exc)
+c.check("not an OBJ file" in str(r), f"import_cs_face of a PNG: {r}")
+# no style with a weight: the panel's name for the switch (Blend styles)
+s.cartoon_use_styles = True
+for st in s.cartoon_styles:
+    st.weight = 0.0
+try:
+    r = op.make_cartoon()
+except RuntimeError as exc:
+    r = str(exc)
+c.check("Cartoon > Blend styles" in str(r), f"make_cartoon without style weights: {r}")
 c.finish()

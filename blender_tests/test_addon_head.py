@@ -17,8 +17,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-from fs_addon_util import (REPO, Checks, Recorder, counts, drag_and_release, install_addon,  # noqa: E402
-                           reconstruct_example)
+from fs_addon_util import (REPO, Checks, Recorder, captured, counts,  # noqa: E402
+                           drag_and_release, install_addon, reconstruct_example)
 
 c = Checks("addon head")
 tmp, fs = install_addon()
@@ -331,35 +331,6 @@ s.live_update = False
 
 # ---- glTF: the head and its parts, the keys as named morph targets
 glb = tmp / "head.glb"
-
-
-def captured(call):
-    """call()'s result and what it printed (stdout and stderr, at the file descriptors: the
-    glTF exporter's log handler writes to the streams it was made with)."""
-    import os
-    import tempfile
-
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with tempfile.TemporaryFile(mode="w+") as f:
-        os.dup2(f.fileno(), 1)
-        os.dup2(f.fileno(), 2)
-        try:
-            r = call()
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-        f.seek(0)
-        text = f.read()
-    print(text)
-    return r, text.splitlines()
-
-
 r, gltf_log = captured(lambda: bpy.ops.facesketch.export_face(filepath=str(glb), format='GLTF'))
 c.equal(r, {'FINISHED'}, "export_face glTF")
 if c.check(glb.is_file(), "no glb written"):

@@ -15,7 +15,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-from fs_addon_util import REPO, Checks, counts, install_addon, reconstruct_example  # noqa: E402
+from fs_addon_util import (REPO, Checks, counts, install_addon, reconstruct_example,  # noqa: E402
+                           captured)
 
 c = Checks("addon head cartoon")
 tmp, fs = install_addon()
@@ -98,4 +99,71 @@ if c.check(glb.is_file(), "no glb written"):
 before = counts() + (len(bpy.data.shape_keys),)
 c.equal(bpy.ops.facesketch.make_cartoon(), {'FINISHED'}, "make_cartoon again")
 c.equal(counts() + (len(bpy.data.shape_keys),), before, "datablocks after make_cartoon again")
+
+
+def reported(call):
+    """call()'s result and its printed reports, as one text."""
+    r, lines = captured(call)
+    return r, "\n".join(lines)
+
+
+def glb_nodes(path):
+    import json
+    import struct
+
+    raw = path.read_bytes()
+    doc = json.loads(raw[20:20 + struct.unpack_from("<I", raw, 12)[0]])
+    return sorted(nd.get("name") for nd in doc.get("nodes", []))
+
+
+# a glTF path without .glb/.gltf: the exporter writes <path>.glb, and the report names it
+r, text = reported(lambda: bpy.ops.facesketch.export_face(filepath=str(tmp / "noext"),
+                                                         format='GLTF'))
+c.equal(r, {'FINISHED'}, "export_face glTF to a path without extension")
+c.check((tmp / "noext.glb").is_file(), "no noext.glb written")
+c.check(f"exported to {tmp / 'noext.glb'}" in text,
+        f"the export report does not name the file written: {text.strip()[-200:]!r}")
+# Output: Face hides the cartoon head and its parts too (and says so); Make Cartoon shows the
+# cartoon it built, and Export writes it, not the stale cartoon head
+HEADS = ("FaceSketch Head", "FaceSketch Cartoon Head") + CARTOON_PARTS
+s.output = 'FACE'
+r, text = reported(bpy.ops.facesketch.reconstruct)
+c.equal(r, {'FINISHED'}, "reconstruct (Output: Face after Output: Head)")
+for name in HEADS:
+    o = bpy.data.objects[name]
+    c.check(o.hide_render and not o.visible_get(), f"Output: Face left {name} visible")
+c.check("FaceSketch Cartoon Head" in text, f"the report does not name the cartoon head: {text!r}")
+c.equal(bpy.ops.facesketch.make_cartoon(), {'FINISHED'}, "make_cartoon (Output: Face again)")
+toon = bpy.data.objects["FaceSketch Cartoon"]
+c.check(toon.visible_get() and not toon.hide_render,
+        "Make Cartoon (Output: Face) left FaceSketch Cartoon hidden")
+for name in HEADS:
+    o = bpy.data.objects[name]
+    c.check(o.hide_render and not o.visible_get(), f"Make Cartoon (Output: Face) shows {name}")
+glb = tmp / "faces.glb"
+c.equal(bpy.ops.facesketch.export_face(filepath=str(glb), format='GLTF'), {'FINISHED'},
+        "export_face glTF (Output: Face)")
+nodes = glb_nodes(glb)
+c.check("FaceSketch Cartoon" in nodes and "FaceSketch Cartoon Head" not in nodes,
+        f"Output: Face export nodes {nodes}")
+# Output: Head + As slider: no cartoon head (a warning), the stale one removed, the slider
+# cartoon shown and exported
+s.output = 'HEAD'
+s.cartoon_as_shape_key = True
+r, text = reported(bpy.ops.facesketch.make_cartoon)
+c.equal(r, {'FINISHED'}, "make_cartoon (Output: Head, As slider)")
+c.check("Warning" in text and "not built in slider mode" in text,
+        f"no slider-mode warning: {text!r}")
+c.check(all(bpy.data.objects.get(n) is None for n in ("FaceSketch Cartoon Head",) + CARTOON_PARTS),
+        "the stale cartoon head is still there")
+toon = bpy.data.objects["FaceSketch Cartoon"]
+c.check(toon.visible_get() and not toon.hide_render, "the slider cartoon is hidden")
+c.check(toon.data.shape_keys is not None and "Cartoon" in toon.data.shape_keys.key_blocks,
+        "the slider cartoon has no Cartoon key")
+glb = tmp / "slider.glb"
+c.equal(bpy.ops.facesketch.export_face(filepath=str(glb), format='GLTF'), {'FINISHED'},
+        "export_face glTF (Output: Head, As slider)")
+nodes = glb_nodes(glb)
+c.check("FaceSketch Cartoon" in nodes and "FaceSketch Cartoon Head" not in nodes,
+        f"slider export nodes {nodes}")
 c.finish()

@@ -180,4 +180,20 @@ for obj, why in ((egg, "no face: the fit folds"), (loose, "no faces"),
     c.equal(set(bpy.data.collections.keys()), colls, f"{obj.name}: collections added")
 c.check(not (tmp / "bad").exists() or not any((tmp / "bad").rglob("face.obj")),
         "a refused mesh wrote a CS-face")
+# a character facing up (+Z) has no face in the front view: the refusal's hint is Blender's
+# (face it toward -Y), not the CLI's frame and --landmarks option
+up = char.copy()
+up.data = char.data.copy()
+up.name = "Character facing up"
+scene.collection.objects.link(up)
+up.rotation_euler = (-1.5708, 0.0, 0.0)
+bpy.context.view_layer.update()
+select(up)
+before = set(bpy.data.objects.keys())
+r, msg = refused(bpy.ops.facesketch.place_cs_face_landmarks)
+print(f"facing up: {msg}")
+c.equal(r, {'CANCELLED'}, "place_cs_face_landmarks on a character facing up")
+c.check("\u2212Y" in msg and "front view" in msg and "--landmarks" not in msg
+        and "+Y up" not in msg, f"the refusal's hint is not Blender's: {msg!r}")
+c.equal(set(bpy.data.objects.keys()), before, "objects added by a refused placement")
 c.finish()

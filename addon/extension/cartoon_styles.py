@@ -110,7 +110,7 @@ def chosen_blend(scene, rec) -> list:
     at most 1 within options.WEIGHT_SUM_TOLERANCE, a float32 sum just above 1 rescaled to 1)."""
     chosen = [(st.path, st.weight) for st in scene.facesketch.cartoon_styles if st.weight > 0.0]
     if not chosen:
-        raise FaceSketchError("no style has a weight: set one or more in Cartoon > Styles")
+        raise FaceSketchError("no style has a weight: set one or more in Cartoon > Blend styles")
     try:
         weights = options.check_weights([w for _p, w in chosen], [p for p, _w in chosen])
         return cartoon.check_blend_weights([(load(p, rec), w)

@@ -117,7 +117,8 @@ class FACESKETCH_OT_place_cs_face_landmarks(_Base, bpy.types.Operator):
             progress(0.2, "reading the mesh")
             mesh, _ = wrap.prepare_mesh(character_mesh(context, obj))
             progress(0.4, "detecting the landmarks on a front drawing")
-            pts, ok, _ = wrap.detect_landmarks(wm, mesh, where=f"'{obj.name}'")
+            pts, ok, _ = wrap.detect_landmarks(wm, mesh, where=f"'{obj.name}'",
+                                             caller="blender")
         # nothing was added before here: a refusal leaves the scene as it was
         _remove_collection()
         coll = bpy.data.collections.new(COLLECTION)
@@ -176,7 +177,7 @@ class FACESKETCH_OT_make_cs_face_from_selected(_Base, bpy.types.Operator):
                          msg.strip())
 
             w = wrap.wrap_mesh(mesh, wm, landmarks, progress=say, where=f"'{obj.name}'",
-                               detected=detected)
+                               detected=detected, caller="blender")
             out = self._folder(obj)
             progress(0.9, f"writing {out}")
             safeio.write_dir(out, w.files)

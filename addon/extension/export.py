@@ -17,6 +17,15 @@ EXPORTERS = {"GLTF": ("export_scene", "gltf", ".glb"), "FBX": ("export_scene", "
              "OBJ": ("wm", "obj_export", ".obj")}
 
 
+def written_path(path: Path, fmt) -> Path:
+    """The file the ``fmt`` exporter writes for ``path``: the exporters add their extension
+    when ``path`` has none of theirs (glTF: .glb unless .glb/.gltf), so Export passes, and
+    reports, this path."""
+    ext = EXPORTERS[fmt][2]
+    ok = (".glb", ".gltf") if fmt == "GLTF" else (ext,)
+    return path if path.suffix.lower() in ok else path.with_name(path.name + ext)
+
+
 def exporter_available(fmt) -> bool:
     module, name, _ext = EXPORTERS[fmt]
     try:

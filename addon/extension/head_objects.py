@@ -339,6 +339,8 @@ def build_cartoon_head(context, rec, cartoon_obj, texture, weight):
     for o in [obj] + [bpy.data.objects.get(n) for n in bh.CARTOON_PART_OBJECTS.values()]:
         if o is not None:
             _set_hidden(o, False)
+            if o.get(HIDDEN_FOR_FACE):
+                del o[HIDDEN_FOR_FACE]
     return obj
 
 
@@ -349,6 +351,8 @@ HIDDEN_FOR_FACE = "fs_hidden_for_face"
 
 def _set_hidden(obj, hidden: bool) -> None:
     obj.hide_render = hidden
+    if not hidden:
+        obj.hide_viewport = False
     try:
         obj.hide_set(hidden)
     except RuntimeError:  # not in the view layer
@@ -357,16 +361,35 @@ def _set_hidden(obj, hidden: bool) -> None:
 
 def show_face(face_obj) -> list:
     """Output: Face again: the face is shown (build hid it under the head) and the head and
-    its parts are hidden (viewport and render; kept, with any keyframes on their keys, for
-    Output: Head). Returns the names hidden."""
+    the cartoon head, with their parts, are hidden (viewport and render; kept, with any
+    keyframes on their keys, for Output: Head). Returns the names hidden."""
     _set_hidden(face_obj, False)
+    return hide_heads(head_objects()) + hide_heads(head_objects(cartoon=True))
+
+
+def hide_heads(objs) -> list:
+    """Hide ``objs`` (a head and its parts) in the viewport and renders, marked as hidden
+    for Output: Face. Returns the names of those that were visible."""
     hidden = []
-    for obj in head_objects():
+    for obj in objs:
         if not obj.hide_render or obj.visible_get():
             hidden.append(obj.name)
         _set_hidden(obj, True)
         obj[HIDDEN_FOR_FACE] = True
     return hidden
+
+
+def show_object(obj) -> None:
+    """Show ``obj`` (viewport and render), e.g. the cartoon Make Cartoon just built."""
+    _set_hidden(obj, False)
+
+
+def remove_heads(objs) -> list:
+    """Remove ``objs`` (a head and its parts, head_objects' list). Returns their names."""
+    names = [o.name for o in objs]
+    for obj in reversed(objs):  # the parts first
+        remove_object(obj)
+    return names
 
 
 def follow_keys(obj, co, used=None, cache=None):

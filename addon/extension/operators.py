@@ -110,10 +110,12 @@ class FACESKETCH_OT_import_sketch(_FileOp, bpy.types.Operator):
         hidden = []
         for o in sc.enclosing_objects(context.scene, obj):
             o.hide_set(True)
+            o.hide_render = True  # else a render still shows it (the sketch and face inside)
             hidden.append(o.name)
         if hidden:
-            self.report({'WARNING'}, f"hid {', '.join(hidden)}: it enclosed the sketch "
-                                     "(Alt+H shows it again)")
+            self.report({'WARNING'}, f"hid {', '.join(hidden)} in the viewport and renders: it "
+                                     "enclosed the sketch (Alt+H shows it again; the "
+                                     "Outliner's camera icon renders it again)")
         # a camera or a detection belongs to the landmarks of the previous sketch
         s = context.scene.facesketch
         s.camera_json = ""
@@ -373,8 +375,9 @@ class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
             if want_head:
                 progress(0.95, "building the head")
                 head, out = head_objects.build(context, rec, obj)
-            elif bpy.data.objects.get(bh.HEAD_OBJECT) is not None:
-                hidden = head_objects.show_face(obj)  # the face shown, the head hidden
+            elif any(bpy.data.objects.get(n) is not None
+                     for n in (bh.HEAD_OBJECT, bh.CARTOON_HEAD_OBJECT)):
+                hidden = head_objects.show_face(obj)  # the face shown, the heads hidden
         sess = _session.get()
         sess.throttle.textured()
         t = solve.timings_ms
@@ -385,8 +388,10 @@ class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
             msg += (f"; {head.name}: {len(head.data.vertices)} vertices, {n} shape keys, "
                     f"{len(head.children)} parts (the face is hidden under it)")
         elif not want_head and hidden:
-            msg += (f"; Output: Face hid {bh.HEAD_OBJECT} and its parts (Output: Head shows "
-                    "them again; delete them to drop them)")
+            heads = [n for n in (bh.HEAD_OBJECT, bh.CARTOON_HEAD_OBJECT) if n in hidden]
+            its = "its" if len(heads) == 1 else "their"
+            msg += (f"; Output: Face hid {' and '.join(heads) or 'the heads'} and {its} parts "
+                    "(Output: Head shows them again; delete them to drop them)")
         self.report({'INFO'}, msg)
 
 
@@ -470,6 +475,22 @@ class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
         with Progress(context, "building the cartoon") as progress:
             rec = sc.reconstructor(context, progress)
             obj = faces.build_cartoon(context, rec, progress)
+        # the object just built is what the user sees (and Export writes): a stale cartoon
+        # head of an earlier Output: Head build must not stay in front of it
+        cartoon_head = s.output == 'HEAD' and not s.cartoon_as_shape_key
+        if not cartoon_head:
+            head_objects.show_object(obj)
+            stale = head_objects.head_objects(scene, cartoon=True)
+            if s.output == 'HEAD' and stale:  # As slider: no cartoon head, export the slider
+                head_objects.remove_heads(stale)
+                self.report({'WARNING'}, f"the cartoon head is not built in slider mode (As "
+                                         f"slider): removed the old {bh.CARTOON_HEAD_OBJECT} "
+                                         f"and its parts; {obj.name} is the slider cartoon")
+            elif s.output == 'HEAD':
+                self.report({'WARNING'}, "the cartoon head is not built in slider mode (As "
+                                         f"slider): {obj.name} is the slider cartoon")
+            elif stale:
+                head_objects.hide_heads(stale)
         if s.cartoon_use_styles:
             what = ", ".join(f"{st.name} {st.weight:.2f}" for st in s.cartoon_styles
                              if st.weight > 0)
@@ -502,7 +523,7 @@ class FACESKETCH_OT_export_face(_FileOp, bpy.types.Operator):
         if not export.exporter_available(self.format):
             raise FaceSketchError(f"Blender's {self.format} exporter is not enabled "
                                   "(Preferences > Add-ons)")
-        path = Path(bpy.path.abspath(self.filepath))
+        path = export.written_path(Path(bpy.path.abspath(self.filepath)), self.format)
         if not path.parent.is_dir():
             raise FaceSketchError(f"{path.parent}: no such folder")
         scene = context.scene

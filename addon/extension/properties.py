@@ -84,19 +84,27 @@ class FaceSketchCartoonStyle(bpy.types.PropertyGroup):
 
 class FaceSketchSettings(bpy.types.PropertyGroup):
     gender: EnumProperty(name="Gender", items=options.GENDER.enum_items(),
-                         default=options.GENDER.enum_default())
+                         default=options.GENDER.enum_default(),
+                         description="The model's faces to use: female or male "
+                                     "(gender of the sketched person)")
     ethnicity: EnumProperty(name="Ethnicity", items=options.ETHNICITY.enum_items(),
-                            default=options.ETHNICITY.enum_default())
+                            default=options.ETHNICITY.enum_default(),
+                            description="The model's faces to use: the ethnic group whose "
+                                        "faces shape the reconstruction")
     skin_tone: IntProperty(name="Skin tone", min=options.SKIN_TONE.limits[0],
                            max=options.SKIN_TONE.limits[1], default=options.SKIN_TONE.default,
                            description=f"Base skin colour, one of the model's "
                                        f"{options.SKIN_TONES} tones (0 light .. "
                                        f"{options.SKIN_TONES - 1} dark)")
     method: EnumProperty(name="Method", items=options.METHOD.enum_items(),
-                         default=options.METHOD.enum_default())
+                         default=options.METHOD.enum_default(),
+                         description="Surface method: how the 3D face is fitted to the "
+                                     "landmarks")
     projection: EnumProperty(name="Projection",
                              items=options.PROJECTION.enum_items((options.PROJECTION_FROM_FILE,)),
-                             default=options.PROJECTION_FROM_FILE.enum_id)
+                             default=options.PROJECTION_FROM_FILE.enum_id,
+                             description="Camera model of the sketch: how the drawing "
+                                         "projects the 3D face")
     known_ipd_mm: FloatProperty(
         name="Known size (IPD)", default=0.0, min=0.0, max=options.IPD_MM.limits[1],
         description=f"The face's interpupillary distance in mm if you know it "
@@ -117,6 +125,7 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
                                  description="How big the landmark markers are drawn")
     face_display: EnumProperty(
         name="Face", default="SOLID", update=_overlay_changed,
+        description="How the reconstructed face is drawn over the sketch in the viewport",
         items=[("SOLID", "Solid", "Draw the face normally (it covers the sketch)"),
                ("WIRE", "Wire", "Draw the face as a wireframe, to see the sketch through it"),
                ("XRAY", "X-ray", "See-through viewport (X-ray), to compare face and sketch")])
@@ -141,13 +150,21 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
                                                 "FaceSketch's face (Import or New), with a "
                                                 "texture")
     cartoon_mode: EnumProperty(name="Mode", items=options.CARTOON_MODE.enum_items(),
-                               default=options.CARTOON_MODE.enum_default())
+                               default=options.CARTOON_MODE.enum_default(),
+                               description="Cartoon surface: how the cartoon face is made "
+                                           "from the human face and the cartoon face(s)")
     cartoon_weight: FloatProperty(name="Weight", min=options.CARTOON_WEIGHT.limits[0],
                                   max=options.CARTOON_WEIGHT.limits[1],
                                   default=options.CARTOON_WEIGHT.default,
-                                  description="0 = the human face .. 1 = the cartoon face")
+                                  description="The cartoon's share: 0 = the human "
+                                              "face's shape with the cartoon face's colour "
+                                              "(its texture stays the base) .. 1 = the "
+                                              "cartoon face")
     cartoon_color: EnumProperty(name="Colour", items=options.CARTOON_COLOR.enum_items(),
-                                default=options.CARTOON_COLOR.enum_default())
+                                default=options.CARTOON_COLOR.enum_default(),
+                                description="Cartoon texture colour space: in which colours "
+                                            "the sketched face's detail is carried onto the "
+                                            "cartoon face's texture")
     bundled_cs_face: EnumProperty(name="Bundled cartoon face", items=_bundled_items,
                                   description="A cartoon face that comes with FaceSketch, or "
                                               "one from your folders (Preferences)")

@@ -108,8 +108,21 @@ def test_dominant_part_is_kept_and_the_rest_dropped():
 def test_no_frontal_face_on_an_egg(wm):
     v, f = _ellipsoid(4)
     with pytest.raises(ValueError, match="egg.obj: no frontal face found \\(landmark detector "
-                                         "confidence 0\\.[0-4]"):
+                                         "confidence 0\\.[0-4]") as cli:
         wrap.wrap_mesh(_mesh(v, f), wm, where="egg.obj")
+    assert "+Z and +Y up? else place the landmarks: --landmarks FILE" in str(cli.value)
+    with pytest.raises(ValueError, match="no frontal face found") as blender:
+        wrap.wrap_mesh(_mesh(v, f), wm, where="'Egg'", caller="blender")
+    msg = str(blender.value)  # Blender's frame and its landmark empties, not the CLI's
+    assert "toward \u2212Y (Blender's front view) with Z up" in msg and "83 landmark empties" in msg
+    assert "--landmarks" not in msg and "+Y up" not in msg
+
+
+def test_a_binary_file_is_not_an_obj(tmp_path):
+    p = tmp_path / "sketch.obj"
+    p.write_bytes(b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR" + bytes(64))
+    with pytest.raises(ValueError, match="sketch.obj: not an OBJ file"):
+        obj.read_obj(p)
 
 
 def test_landmark_file_refusals(tmp_path):

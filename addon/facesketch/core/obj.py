@@ -112,6 +112,11 @@ def _parse_obj(path: Path, max_vertices: int | None):
     size = path.stat().st_size
     if size > MAX_OBJ_BYTES:
         raise ValueError(f"{path}: {size} bytes is too large for a face mesh (at most {MAX_OBJ_BYTES})")
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    if b"\0" in head:  # OBJ is text: an image, a .blend or any binary file is refused by name
+        raise ValueError(f"{path}: not an OBJ file (binary data, e.g. an image; an OBJ is a "
+                         "text file of v/vt/f lines)")
     verts, uvs, faces, face_uv, mtllibs = [], [], [], [], []
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
         for ln, line in enumerate(fh, 1):

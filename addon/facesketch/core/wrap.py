@@ -355,10 +355,19 @@ def _keep_near(model: WrapModel, sim, v: np.ndarray, f: np.ndarray) -> np.ndarra
     return near[f].all(1)
 
 
+#: How to help a refused detection, by caller: the CLI's frame and option, Blender's view.
+ORIENTATION_HINT = {
+    "cli": "is the face toward +Z and +Y up? else place the landmarks: --landmarks FILE",
+    "blender": "face the mesh toward \u2212Y (Blender's front view) with Z up, or place the 83 "
+               "landmark empties yourself"}
+
+
 def detect_landmarks(model: WrapModel, mesh: _mf.CharacterMesh, progress: Progress | None = None,
-                     where: str = "<mesh>"):
+                     where: str = "<mesh>", caller: str = "cli"):
     """83 landmarks on the character from its front drawing (step 2 of the module doc):
-    (points 83 by 3, observed 83, info dict with the detection, the render and its view)."""
+    (points 83 by 3, observed 83, info dict with the detection, the render and its view).
+    ``caller``: "cli" or "blender", whose wording a refusal's hint uses (ORIENTATION_HINT)."""
+    hint = ORIENTATION_HINT[caller]
     if model.detector is None:
         raise ValueError(f"{where}: the model has no landmark detector; give the landmarks with "
                          "--landmarks (or rebuild the model with Blender available)")
@@ -379,7 +388,7 @@ def detect_landmarks(model: WrapModel, mesh: _mf.CharacterMesh, progress: Progre
         say(f"  landmarks: pass {k + 1}/{PASSES}, detector confidence {conf:.2f}")
         if ok.sum() < 12:
             raise ValueError(f"{where}: no frontal face found (the detected points miss the "
-                             "mesh; is the face toward +Z and +Y up?)")
+                             f"mesh; {hint})")
         if k + 1 < PASSES:
             sim = _similarity_from(model, pts, ok)
     # only points the drawing supports (ink within INK_SUPPORT_PX): brows and lip borders a
@@ -399,8 +408,7 @@ def detect_landmarks(model: WrapModel, mesh: _mf.CharacterMesh, progress: Progre
     ok[OUTLINE] = False  # the drawing's outline is the mask's border: the surface term fits it
     if conf < MIN_CONFIDENCE:
         raise ValueError(f"{where}: no frontal face found (landmark detector confidence "
-                         f"{conf:.2f} < {MIN_CONFIDENCE} on the front drawing; is the face toward "
-                         "+Z and +Y up? else place the landmarks: --landmarks FILE)")
+                         f"{conf:.2f} < {MIN_CONFIDENCE} on the front drawing; {hint})")
     doc["front_view"] = view.to_json()
     return pts, ok, {"detection": doc, "render": r}
 
@@ -625,7 +633,8 @@ class CsFaceWrap:
 
 def wrap_mesh(mesh: _mf.CharacterMesh, model: WrapModel, landmarks=None,
               texture_size: int = TEXTURE_SIZE, progress: Progress | None = None,
-              where: str | None = None, detected: bool = False) -> CsFaceWrap:
+              where: str | None = None, detected: bool = False,
+              caller: str = "cli") -> CsFaceWrap:
     """Wrap an already read mesh. ``landmarks``: None (detect), a path (:func:`read_landmarks`)
     or (points 83 by 3, observed 83) in the mesh's frame (``detected``: they are
     :func:`detect_landmarks`' points, unedited, and weigh as such). Returns the fit, the
@@ -650,7 +659,7 @@ def wrap_mesh(mesh: _mf.CharacterMesh, model: WrapModel, landmarks=None,
     files: dict = {}
     det_info = None
     if landmarks is None:
-        pts, obs, info = detect_landmarks(model, mesh, say, where)
+        pts, obs, info = detect_landmarks(model, mesh, say, where, caller)
         kind = "detected"
         det_info = info["detection"]
         files["front.png"] = _png.encode_png(info["render"].image[..., None], native=_native.load())
