@@ -6,6 +6,13 @@ resizes the landmark empties; 8 Place Landmarks clears the "detected, confidence
 names with fs_index as the key, item descriptions, Refine's own tooltip, steps that cannot run
 yet greyed out by poll() with the reason, no jargon in tooltips; 2 overlay: face as wire, the
 sketch in front and its opacity; 10 the skin material (subsurface, roughness, weak specular).
+
+The installed extension's first-time artist report (/tmp/fs-signals/artist.md): imported CS-faces
+go into "FaceSketch CS-Faces" (excluded from render) at their own slots, re-importing a style
+or file replaces its object (no ".001"), and the chosen one still makes the cartoon (2);
+"loading the model" only when the model loads (9); an out-of-range Known size (IPD) names the
+setting and the registry's range (7); Mirror on a live edit after the add-on was enabled on an
+opened .blend moves the partner (3).
 """
 
 import sys
@@ -13,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
-from fs_addon_util import EXAMPLE, Checks, install_addon  # noqa: E402
+from fs_addon_util import EXAMPLE, MODULE, REPO, Checks, captured, install_addon  # noqa: E402
 
 c = Checks("addon artist")
 tmp, facesketch = install_addon()
@@ -161,4 +168,121 @@ try:
 except RuntimeError as exc:
     r = str(exc)
 c.check("Cartoon > Blend styles" in str(r), f"make_cartoon without style weights: {r}")
+
+# ---- the artist report (installed extension)
+import numpy as np  # noqa: E402
+
+faces_mod = __import__(f"{MODULE}.faces", fromlist=["x"])
+fb = __import__(f"{MODULE}.feedback", fromlist=["x"])
+core_opts = __import__("facesketch.core.options", fromlist=["x"])
+
+# 9: the model is loaded (reconstruct above): importing a bundled face does not say it loads it
+s.bundled_cs_face = "goblin"
+fb.HISTORY.clear()
+r, out = captured(lambda: op.import_bundled_cs_face())
+c.equal(r, {'FINISHED'}, "import_bundled_cs_face goblin")
+c.check(not any("loading the model" in ln for ln in out),
+        f"'loading the model' printed though the model is loaded: {out}")
+c.check(not any(e == ("begin", "loading the model") for e in fb.HISTORY),
+        "a 'loading the model' progress began though the model is loaded")
+
+# 2: CS-faces in their own collection, not rendered, side by side; the same style again replaces
+coll = bpy.data.collections.get(faces_mod.CS_FACE_COLLECTION)
+gob = bpy.data.objects.get("CS-Face goblin")
+c.check(coll is not None and coll.hide_render and coll.name in scene.collection.children,
+        "no render-excluded 'FaceSketch CS-Faces' collection in the scene")
+c.check(gob is not None and gob.name in coll.objects and gob.name not in scene.collection.objects,
+        "the imported CS-face is not (only) in the CS-Faces collection")
+c.check(gob.visible_get(), "the imported CS-face is hidden in the viewport")
+gob_mesh = gob.data.name
+n_obj, n_img, n_mesh = len(bpy.data.objects), len(bpy.data.images), len(bpy.data.meshes)
+c.equal(op.import_bundled_cs_face(), {'FINISHED'}, "import_bundled_cs_face goblin again")
+c.check(bpy.data.objects.get("CS-Face goblin.001") is None and
+        (len(bpy.data.objects), len(bpy.data.images), len(bpy.data.meshes)) == (n_obj, n_img, n_mesh),
+        f"re-importing goblin added data: {[o.name for o in bpy.data.objects if 'CS-Face' in o.name]}")
+c.check(s.cartoon_object == gob, "the re-imported style is not the cartoon face")
+for style in ("toon", "elf"):
+    s.bundled_cs_face = style
+    c.equal(op.import_bundled_cs_face(), {'FINISHED'}, f"import_bundled_cs_face {style}")
+xs = sorted(o.location.x for o in coll.objects)
+c.check(len(xs) == 3 and min(np.diff(xs)) >= 0.19 and max(xs) <= -0.29,
+        f"the CS-faces overlap or sit over the face: x = {xs}")
+# a render would show only the face: every CS-face is out of it
+for o in coll.objects:
+    c.check(o.visible_get() and o.users_collection == (coll,), f"{o.name}: not in the collection")
+# the chosen one (elf) still makes the cartoon; goblin chosen again works too
+elf = bpy.data.objects["CS-Face elf"]
+c.check(s.cartoon_object == elf, "the last import is not the cartoon face")
+s.cartoon_use_styles = False
+c.equal(op.make_cartoon(), {'FINISHED'}, "make_cartoon with the imported elf")
+cart = bpy.data.objects["FaceSketch Cartoon"]
+v_elf = np.array([v.co[:] for v in cart.data.vertices])
+s.cartoon_object = gob
+c.equal(op.make_cartoon(), {'FINISHED'}, "make_cartoon with the re-imported goblin")
+v_gob = np.array([v.co[:] for v in cart.data.vertices])
+c.check(np.abs(v_gob - v_elf).max() > 1e-3, "the cartoon did not follow the chosen CS-face")
+# a re-import of a changed file (a re-wrap of the same character writes the same face.obj)
+import shutil  # noqa: E402
+mine = tmp / "mychar"
+shutil.copytree(REPO / "data" / "cartoon" / "toon", mine)
+c.equal(op.import_cs_face(filepath=str(mine / "face.obj")), {'FINISHED'}, "import mychar")
+first = bpy.data.objects["CS-Face mychar"]
+x0 = first.location.x
+lines = (mine / "face.obj").read_text().splitlines()
+out_l = []
+for ln in lines:
+    if ln.startswith("v "):
+        x, y, z = map(float, ln.split()[1:4])
+        ln = f"v {x:.6f} {y:.6f} {z + 5.0:.6f}"  # the new fit: 5 mm forward
+    out_l.append(ln)
+(mine / "face.obj").write_text("\n".join(out_l) + "\n")
+c.equal(op.import_cs_face(filepath=str(mine / "face.obj")), {'FINISHED'}, "re-import mychar")
+c.check(bpy.data.objects.get("CS-Face mychar.001") is None, "a re-wrap left the old CS-face")
+c.check(bpy.data.objects["CS-Face mychar"] == first and first.location.x == x0,
+        "the re-imported CS-face is a new object or moved")
+c.check(len(first.data.vertices) > 0 and s.cartoon_object == first, "the replaced face is not chosen")
+
+# 7: Known size (IPD) out of range names the setting and the registry's range
+lo, hi = core_opts.IPD_MM.limits
+s.known_ipd_mm = 30.0
+try:
+    r = op.reconstruct()
+except RuntimeError as exc:
+    r = str(exc)
+c.check("Known size (IPD)" in str(r) and "30 mm" in str(r) and f"{lo:g}..{hi:g} mm" in str(r)
+        and "landmarks do not fit" not in str(r), f"reconstruct with IPD 30: {r}")
+s.known_ipd_mm = 63.0
+c.equal(op.reconstruct(), {'FINISHED'}, "reconstruct with IPD 63")
+s.known_ipd_mm = 0.0
+
+# 3: the add-on enabled after a .blend was opened, then Reconstruct, then a live edit with Mirror
+blend = str(tmp / "artist_mirror.blend")
+c.equal(op.reconstruct(), {'FINISHED'}, "reconstruct before saving")
+bpy.ops.wm.save_as_mainfile(filepath=blend)
+bpy.ops.preferences.addon_disable(module=MODULE)
+bpy.ops.wm.open_mainfile(filepath=blend)
+bpy.ops.preferences.addon_enable(module=MODULE)
+handlers = __import__(f"{MODULE}.handlers", fromlist=["x"])
+sess = __import__("facesketch.core.session", fromlist=["x"]).get()
+sess.tracker.reset()  # a new session's tracker: nothing remembered yet
+s = bpy.context.scene.facesketch
+s.mirror, s.live_update = True, True
+c.equal(bpy.ops.facesketch.reconstruct(), {'FINISHED'}, "reconstruct after enabling")
+e, p = bpy.data.objects["mouth.corner.L"], bpy.data.objects["mouth.corner.R"]
+p0 = np.array(p.location)
+face = bpy.data.objects["FaceSketch Face"]
+f0 = np.array([v.co[:] for v in face.data.vertices])
+e.location.x += 0.008
+bpy.context.view_layer.update()  # depsgraph_update_post: the handler (no direct call)
+for _ in range(50):
+    d = handlers.live_step()
+    bpy.context.view_layer.update()
+    if d is None:
+        break
+    sess.throttle.last_run = sess.throttle.last_change = -1e9
+dp = np.array(p.location) - p0
+c.check(abs(dp[0] + 0.008) < 1e-6 and abs(dp[1]) < 1e-7,
+        f"Mirror on: the partner moved by {dp} after a live edit, expected x -0.008")
+f1 = np.array([v.co[:] for v in face.data.vertices])
+c.check(np.abs(f1 - f0).max() > 1e-4, "the live edit did not re-solve the face")
 c.finish()

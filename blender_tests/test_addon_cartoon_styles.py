@@ -89,7 +89,7 @@ if c.check(toon is not None, "no FaceSketch Cartoon"):
     sess = fs.core.session.get()
     lf = fs.scene.scene_landmark_file(scene)
     st = fs.scene.settings_of(scene)
-    lm3 = np.asarray(rec.landmarks3d(lf, st.projection, st).landmarks)
+    lm3 = np.asarray(rec.sized_landmarks3d(lf, st)[1])  # the size prior applied, as Reconstruct
     faces = [(cartoon.load_cs_face(idx["Elf"].path, rec.triangles, rec.fs), 0.3),
              (cartoon.load_cs_face(lib / "robot" / "face.obj", rec.triangles, rec.fs), 0.4)]
     ref, _ = cartoon.blend_surface(rec, faces, lm3, "blend", st)

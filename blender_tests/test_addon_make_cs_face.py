@@ -4,8 +4,9 @@ from Selected.
 A stylised character built in Blender, in its own topology: the goblin CS-face subdivided
 (every triangle into 4: 8,024 vertices), its nose pushed out (up to 10 mm) and the whole head
 scaled 1.3x, moved and turned a little (the object transform must be applied), with its
-texture. Place CS-Face Landmarks puts empties on it; the artist moves them onto the true points
-and adds the ones the detector left out; Make CS-Face from Selected writes the CS-face into a
+texture. Place CS-Face Landmarks puts empties on it; the artist first moves the 5 worst onto
+the true points (only those become given points; the others stay detected, soft), then all of
+them and adds the ones the detector left out; Make CS-Face from Selected writes the CS-face into a
 chosen folder and imports it as the cartoon face (2,041 vertices, textured, the scene's cartoon
 object): the fit report has no folds, residual <= 2 mm, and the nose is the character's (longer
 than the goblin's). Bad meshes (an egg: the fit folds; a mesh without faces; two separate
@@ -74,10 +75,22 @@ bpy.data.objects.remove(src, do_unlink=True)
 
 # ---- landmarks as empties, one moved
 select(char)
+import time  # noqa: E402
+
+t_place = time.perf_counter()
 c.equal(bpy.ops.facesketch.place_cs_face_landmarks(), {'FINISHED'}, "place_cs_face_landmarks")
+print(f"place_cs_face_landmarks: {time.perf_counter() - t_place:.2f} s")
 coll = bpy.data.collections.get("FaceSketch CS-Face Landmarks")
 empties = [o for o in coll.objects if o.type == 'EMPTY'] if coll else []
-c.check(len(empties) >= 20, f"{len(empties)} landmark empties")
+c.equal(len(empties), 83, "landmark empties (all 83 placed, the unsure ones marked)")
+names = {bl.landmark_name(i) for i in range(83)}
+c.check(all(e.name.startswith("CS ") and e.name[3:] in names for e in empties),
+        f"empty names: {sorted(e.name for e in empties)[:5]}")
+c.check("CS nose.tip" in bpy.data.objects, "no 'CS nose.tip' empty")
+unsure = [e for e in empties if e.get("fs_unsure")]
+c.check(15 <= len(unsure) < 60 and all(e.empty_display_type == 'CUBE' for e in unsure),
+        f"{len(unsure)} unsure empties")
+print(f"{83 - len(unsure)} sure, {len(unsure)} unsure empties")
 # the empties sit on the character's surface (world space, transform applied)
 me = char.evaluated_get(bpy.context.evaluated_depsgraph_get()).to_mesh()
 co = np.empty(len(me.vertices) * 3, np.float32)
@@ -88,12 +101,46 @@ char.evaluated_get(bpy.context.evaluated_depsgraph_get()).to_mesh_clear()
 gap = (max(np.linalg.norm(world - np.asarray(e.location), axis=1).min() for e in empties)
        if empties else 1)
 c.check(gap < 0.004, f"an empty is {gap * 1000:.1f} mm from the character's vertices")
-# the artist's touch: every empty moved onto the character's true landmark (its goblin vertex:
-# subdivision keeps the original vertices first), so the fit takes them as given points
 lm = np.asarray(fs.core.wrap.load_model(fs.preferences.model_dir(bpy.context), detector=False)
                 .landmark_vertices)
 moved = [np.linalg.norm(world[lm[e["fs_index"]]] - np.asarray(e.location)) for e in empties]
 print(f"detected empties from the true landmarks: mean {np.mean(moved) * 1000:.1f} mm")
+# ---- editing a few empties: only the moved ones are given (full weight), the others stay
+# detected (soft). The artist fixes the 5 worst points (onto the character's true landmark: its
+# goblin vertex, subdivision keeps the original vertices first) and leaves the rest.
+worst = [empties[k] for k in np.argsort(moved)[::-1][:5]]
+for e in worst:
+    e.location = world[lm[e["fs_index"]]]
+print("edited: " + ", ".join(f"{e.name} ({np.sort(moved)[::-1][k] * 1000:.1f} mm)"
+                             for k, e in enumerate(worst)))
+out_a = tmp / "cs partial"
+select(char)
+c.equal(bpy.ops.facesketch.make_cs_face_from_selected(directory=str(out_a)), {'FINISHED'},
+        "make_cs_face_from_selected with 5 empties edited")
+fit_a = out_a / "Character" / "fit.json"
+if fit_a.is_file():
+    import json
+
+    rep = json.loads(fit_a.read_text())
+    c.equal(rep["landmarks"]["source"], "given (5 edited) + detected",
+            "landmark source with 5 empties edited")
+    # the points used: the sure empties and the moved ones (an unsure one left alone is not)
+    used = sorted(int(e["fs_index"]) for e in empties if not e["fs_unsure"] or e in worst)
+    res = dict(zip(used, rep["landmark_residual_per_point_mm"]))
+    edited = [res[int(e["fs_index"])] for e in worst]
+    kept = [r for i, r in res.items() if i not in {int(e["fs_index"]) for e in worst}]
+    print(f"5 edited empties: residual mean {np.mean(edited):.2f} max {np.max(edited):.2f} mm; "
+          f"{len(kept)} unedited: mean {np.mean(kept):.2f} mm")
+    # the edited points are met (given, full weight at every level) ...
+    c.check(max(edited) <= 2.0, f"edited empties' residuals {edited}")
+    # ... the unedited ones are soft: the surface fit may leave them (with all 83 given at
+    # full weight, as before, every residual is well under 1 mm)
+    c.check(np.mean(kept) > 2.0 * np.mean(edited) and np.mean(kept) > 0.5,
+            f"the unedited empties are held like given ones: mean {np.mean(kept):.2f} mm")
+else:
+    c.check(False, f"no {fit_a}")
+# the artist's touch: every empty moved onto the character's true landmark, so the fit takes
+# them all as given points
 for e in empties:
     e.location = world[lm[e["fs_index"]]]
 # ... and adds the points the detector left out (nose tip, outline...): an empty of the
@@ -144,6 +191,51 @@ if cs is not None:
     c.check(abs(nose(v) / nose(full) - 1) < 0.06, f"the wrapped nose {nose(v):.3f} is not the "
                                                   f"character's {nose(full):.3f}")
 
+# ---- a character modelled in millimetres, imported as metres: refused with the size and fix
+big = char.copy()
+big.data = char.data.copy()
+big.name = "Big"
+scene.collection.objects.link(big)
+big.scale = (1300.0, 1300.0, 1300.0)
+bpy.context.view_layer.update()
+for op in (bpy.ops.facesketch.place_cs_face_landmarks,
+           bpy.ops.facesketch.make_cs_face_from_selected):
+    before = set(bpy.data.objects.keys())
+    select(big)
+    r, msg = refused(op)
+    print(f"1000x too big: {msg}")
+    c.equal(r, {'CANCELLED'}, f"{op.idname_py()} on a mesh 1000x too big")
+    c.check("m wide; a face is about 0.15 m" in msg and "scale it by 0.001" in msg
+            and "millimetres" in msg, f"the size refusal: {msg!r}")
+    c.equal(set(bpy.data.objects.keys()), before, "objects added by a size refusal")
+bpy.data.objects.remove(big, do_unlink=True)
+
+# ---- not a face: Place refuses too ("no frontal face found"), nothing added; a plain cube's
+# refusal is in the artist's words
+bpy.ops.mesh.primitive_cube_add(size=0.2)
+cube = bpy.context.active_object
+cube.name = "Plain cube"
+bpy.ops.mesh.primitive_cube_add(size=0.2)
+sub = bpy.context.active_object
+sub.name = "Subdivided cube"
+sub.modifiers.new("sub", 'SUBSURF').levels = 3
+bpy.ops.mesh.primitive_uv_sphere_add(segments=32, ring_count=16, radius=0.1)
+ball = bpy.context.active_object
+ball.name = "Ball"
+for obj in (cube, sub, ball):
+    before = set(bpy.data.objects.keys())
+    colls = set(bpy.data.collections.keys())
+    select(obj)
+    r, msg = refused(bpy.ops.facesketch.place_cs_face_landmarks)
+    print(f"{obj.name}: {msg}")
+    c.equal(r, {'CANCELLED'}, f"{obj.name}: place_cs_face_landmarks")
+    want = "too few faces to be a face" if obj is cube else "no frontal face found"
+    c.check(want in msg and "non-degenerate" not in msg, f"{obj.name}: {msg!r}")
+    c.equal(set(bpy.data.objects.keys()), before, f"{obj.name}: objects added")
+    c.equal(set(bpy.data.collections.keys()), colls, f"{obj.name}: collections added")
+for obj in (cube, sub, ball):
+    bpy.data.objects.remove(obj, do_unlink=True)
+
 # ---- bad meshes add nothing
 bpy.ops.mesh.primitive_uv_sphere_add(segments=48, ring_count=24, radius=0.1)
 egg = bpy.context.active_object
@@ -173,6 +265,9 @@ for obj, why in ((egg, "no face: the fit folds"), (loose, "no faces"),
     print(f"{obj.name} ({why}): {msg}")
     c.equal(set(bpy.data.objects.keys()), before, f"{obj.name}: objects added")
     if obj is egg:  # the detector finds a (weak) face on the egg; the fit then refuses it
+        # ... with Blender's hint (the empties), not the command line's option
+        c.check("--landmarks" not in msg and "landmark empties" in msg,
+                f"the fold refusal's hint is not Blender's: {msg!r}")
         continue
     r, msg = refused(bpy.ops.facesketch.place_cs_face_landmarks)
     c.equal(r, {'CANCELLED'}, f"{obj.name}: place_cs_face_landmarks")

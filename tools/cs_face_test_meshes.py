@@ -14,6 +14,10 @@ the construction (the same warp applied to known surface points):
 * ``mh_square_jaw``: MakeHuman's head (the hm08 body above the neck), quads split along the
   other diagonal than the template's and subdivided once, the jaw widened (square), 0.9x the
   size, as GLB with a baseColorFactor.
+* ``procedural_head``: made by a procedure only (:func:`procedural_head`): a superellipsoid head
+  (11,954 vertices) with eye sockets and lid creases, a brow ridge, a nose, lips with a mouth
+  groove and a chin as relief, big eyes, as OBJ with a material colour; its truth is the front
+  surface above each landmark's layout position (the template's layout, scaled and stylised).
 
 Ground truth on ICT: the template's landmark vertices after ICT's registration
 (:func:`facesketch.building.ict.register_ict`), projected onto ICT's surface. On MakeHuman: the
@@ -249,7 +253,128 @@ def _subdivide(v, f):
     return nv, nf
 
 
-ALL = (ict_big_eyes, ict_long_nose, mh_square_jaw)
+# ------------------------------------------------------------------------------ procedural
+#: The procedural head: a superellipsoid (semi-axes mm, exponent) in its own frame.
+PROC_AXES = (80.0, 108.0, 92.0)
+PROC_EXPONENT = 2.5
+PROC_RINGS, PROC_SEGMENTS = 100, 120
+EYE_SCALE, MOUTH_SCALE = 1.15, 0.85
+GROOVE_MM = 12.0
+
+
+def _proc_layout(data):
+    """Where the features go (83 by 2, x y mm): the template's landmark layout (which point is
+    where, in order) scaled to the procedural head (face outline 80% of its width) and made a
+    cartoon (eyes 1.15x about their centres, the mouth 0.85x). Only the layout is borrowed; the
+    surface is the procedure's."""
+    from facesketch.building import makehuman as mh
+
+    t = mh.get_template(data).vertices[_template_landmark_vertices()]
+    xy = t[:, :2] - [0.0, t[NOSE_TIP, 1]]
+    xy *= 0.8 * 2.0 * PROC_AXES[0] / np.ptp(t[OUTLINE, 0])
+    xy[:, 1] -= 12.0  # the nose tip a little below the head's centre
+    for sl in (EYE_L, EYE_R):
+        c = xy[sl].mean(0)
+        xy[sl] = c + EYE_SCALE * (xy[sl] - c)
+    c = xy[MOUTH].mean(0)
+    xy[MOUTH] = c + MOUTH_SCALE * (xy[MOUTH] - c)
+    return xy
+
+
+def _proc_relief(x, y, xy):
+    """The face's relief (mm, added to the superellipsoid's z) at points (x, y), from the
+    feature layout ``xy``: eye sockets with a lid crease on the eye contour, a brow ridge, a nose
+    (bridge, tip, wings), lips with a mouth groove, a chin."""
+    d = np.zeros_like(x)
+
+    def g(u):
+        return np.exp(-u * u)
+
+    for sl, brow in ((EYE_L, slice(16, 26)), (EYE_R, slice(26, 36))):
+        e = xy[sl]
+        c = e.mean(0)
+        rx, ry = 0.5 * np.ptp(e[:, 0]), max(0.5 * np.ptp(e[:, 1]), 4.0)
+        u = np.sqrt(((x - c[0]) / rx) ** 2 + ((y - c[1]) / ry) ** 2)
+        d -= 7.0 * g(u / 1.4)                 # the socket
+        d += 3.0 * g(u / 0.75)                # the eyeball inside it
+        d -= 1.6 * g((u - 1.0) / 0.12)        # the lid crease on the contour
+        b = xy[brow]
+        by = b[:, 1].mean()
+        bx = b[:, 0].mean()
+        d += 4.0 * g((y - by) / 5.0) * g((x - bx) / (0.6 * np.ptp(b[:, 0]) + 1.0))
+    nose = xy[NOSE]
+    tip = xy[NOSE_TIP]
+    top = 0.5 * (xy[EYE_L].mean(0) + xy[EYE_R].mean(0))
+    span = top[1] - tip[1]
+    along = np.clip((top[1] - y) / span, 0.0, 1.15)  # 0 between the eyes, 1 at the tip
+    width = 5.0 + 5.0 * along
+    below = np.where(y < tip[1], g((tip[1] - y) / 6.0), 1.0)
+    d += (6.0 + 18.0 * along ** 1.5) * g((x - tip[0]) / width) * below * (y < top[1] + 8.0) \
+        * g(np.maximum(y - top[1], 0.0) / 6.0)
+    for k in (39, 43):  # the alar wings
+        d += 4.0 * g(np.hypot(x - nose[k - 36, 0], y - nose[k - 36, 1]) / 6.0)
+    m = xy[MOUTH]
+    mc = m.mean(0)
+    half = 0.5 * np.ptp(m[:, 0])
+    d += 6.0 * g((y - mc[1]) / 8.0) * g((x - mc[0]) / (1.2 * half))  # lips
+    lips = xy[60:68]  # the inner lip line: the groove (the template's mouth slit goes in it)
+    ic, ihalf = lips.mean(0), 0.5 * np.ptp(lips[:, 0])
+    d -= GROOVE_MM * g((y - ic[1]) / 2.5) * g(np.maximum(np.abs(x - ic[0]) - ihalf, 0.0) / 3.0)
+    chin = xy[OUTLINE][7]
+    d += 6.0 * g(np.hypot((x - chin[0]) / 14.0, (y - chin[1] - 14.0) / 9.0))
+    return d
+
+
+def _proc_surface_z(x, y, xy):
+    """The front surface's z at (x, y): the superellipsoid's plus the relief (faded out toward
+    the silhouette)."""
+    a, b, c = PROC_AXES
+    n = PROC_EXPONENT
+    base = c * np.clip(1.0 - np.abs(x / a) ** n - np.abs(y / b) ** n, 0.0, None) ** (1.0 / n)
+    return base + _proc_relief(x, y, xy) * np.clip(3.0 * base / c, 0.0, 1.0)
+
+
+def procedural_head(data) -> TestMesh:
+    """A head made by a procedure only (no scanned or modelled mesh): a superellipsoid
+    (PROC_AXES, PROC_EXPONENT) as a UV sphere of PROC_RINGS x PROC_SEGMENTS quads (11,954
+    vertices), its front pushed along +Z by :func:`_proc_relief`. The truth is by construction:
+    each landmark is the front surface's point above its layout position (:func:`_proc_layout`).
+    OBJ without UVs, a material colour."""
+    xy = _proc_layout(data)
+    a, b, c = PROC_AXES
+    e = 2.0 / PROC_EXPONENT
+
+    def sp(w):
+        return np.sign(w) * np.abs(w) ** e
+
+    # rings and segments denser on the face (the middle rings, the front segments)
+    eta = np.linspace(0.0, np.pi, PROC_RINGS + 1)[1:-1]          # from the top down
+    eta = eta + 0.3 * np.sin(2.0 * eta)
+    om = np.linspace(0.0, 2.0 * np.pi, PROC_SEGMENTS, endpoint=False)
+    om = om - 0.5 * np.sin(om)
+    E, O = np.meshgrid(eta, om, indexing="ij")
+    # y up, the face toward +Z: omega = 0 is the front
+    x = a * sp(np.sin(E)) * sp(np.sin(O))
+    y = b * sp(np.cos(E))
+    z = c * sp(np.sin(E)) * sp(np.cos(O))
+    v = np.stack([x, y, z], -1).reshape(-1, 3)
+    front = v[:, 2] > 0
+    v[front, 2] = _proc_surface_z(v[front, 0], v[front, 1], xy)
+    v = np.concatenate([v, [[0.0, b, 0.0], [0.0, -b, 0.0]]])
+    top, bottom = len(v) - 2, len(v) - 1
+    idx = np.arange(len(eta) * len(om)).reshape(len(eta), len(om))
+    nxt = np.roll(idx, -1, axis=1)
+    q = np.stack([idx[:-1], idx[1:], nxt[1:], nxt[:-1]], -1).reshape(-1, 4)
+    tris = [q[:, [0, 1, 2]], q[:, [0, 2, 3]],
+            np.stack([np.full(len(om), top), idx[0], nxt[0]], 1),
+            np.stack([np.full(len(om), bottom), nxt[-1], idx[-1]], 1)]
+    f = nr.orient_front(v, np.concatenate(tris).astype(np.int64))
+    lm = np.column_stack([xy, _proc_surface_z(xy[:, 0], xy[:, 1], xy)])
+    _, _, lm, _, _ = nr.Surface(v, f).query(lm)  # onto the triangles (within 1.7 mm)
+    return TestMesh("procedural_head", v, f, lm, color=(0.95, 0.75, 0.4))
+
+
+ALL = (ict_big_eyes, ict_long_nose, mh_square_jaw, procedural_head)
 
 
 def write(mesh: TestMesh, out: Path) -> Path:

@@ -234,6 +234,54 @@ def chubby_cheeks(V, out_mm, forward_mm, axes) -> np.ndarray:
     return V
 
 
+def region_centre(V, h, region) -> np.ndarray:
+    """The mean of ``region``'s landmark vertices in ``V`` (#V by 3 mm: the template's or the
+    face sculpted so far), a fresh (3,) array."""
+    return V[[e["template_vertex"] for e in h.entries if e["region"] == region]].mean(axis=0)
+
+
+def button_nose(V, s_xy, s_front) -> np.ndarray:
+    """The nose shrunk toward the face (``s_xy`` = (x, y) scales, ``s_front`` the depth scale:
+    toon, anime, chibi)."""
+    return flatten_toward(V, np.array([0.0, -6.0, 76.0]), s_xy, s_front, (18.0, 22.0, 20.0),
+                          0.7, 2.0)
+
+
+def small_mouth(V, centre, s_xy, s_front) -> np.ndarray:
+    """The mouth shrunk toward a point 2 mm behind ``centre`` (toon, anime, chibi)."""
+    return flatten_toward(V, centre + [0.0, 0.0, -2.0], s_xy, s_front, (24.0, 11.0, 20.0),
+                          1.0, 2.4)
+
+
+def big_eyes(V, h, scale, outward, r1, on_template=True) -> np.ndarray:
+    """Each eye scaled by ``scale`` (x, y, z) about its centre, the centres moved outward by the
+    factor ``outward`` so the eyes stay apart (falloff out to ``r1``); the centres are the
+    template's, or (``on_template`` False) those of the face sculpted so far, each eye's taken
+    after the eye before it was scaled."""
+    for side in ("eye_left", "eye_right"):
+        ec = region_centre(h.t.vertices if on_template else V, h, side)
+        ec[0] *= outward
+        V = scale_about(V, ec, scale, (15.0, 11.0, 15.0), 0.6, r1)
+    return V
+
+
+def smooth_detail(V, t, iterations) -> np.ndarray:
+    """Smooth away the human detail (orbital rims, lid folds), keeping the openings' rims."""
+    return taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), iterations)
+
+
+def cute_features(V, t, h, nose, mouth, eyes, smooth, on_template=True) -> np.ndarray:
+    """The toon / anime / chibi features, in this order: a button nose (``nose`` = (s_xy,
+    s_front)), a small mouth (``mouth`` = (s_xy, s_front)), big eyes (``eyes`` = (scale,
+    outward, r1)), then ``smooth`` Taubin iterations and the mirror symmetrisation. The mouth and
+    eye centres are the template's, or (``on_template`` False) the face's sculpted so far."""
+    V = button_nose(V, *nose)
+    V = small_mouth(V, region_centre(t.vertices if on_template else V, h, "mouth"), *mouth)
+    V = big_eyes(V, h, *eyes, on_template=on_template)
+    V = smooth_detail(V, t, smooth)
+    return symmetrise(V, t.mirror)
+
+
 def sculpt_toon(t, h: Handles) -> np.ndarray:
     """Big eyes, button nose, small mouth, round jaw, big round forehead."""
     V = t.vertices.copy()
@@ -242,22 +290,10 @@ def sculpt_toon(t, h: Handles) -> np.ndarray:
     V = round_jaw(V, h)
     # Cheeks: a little chubbier (forward and out).
     V = chubby_cheeks(V, 2.0, 4.0, (30.0, 25.0, 30.0))
-    # Button nose: shrink toward the face (mostly in depth).
-    nose_c = np.array([0.0, -6.0, 76.0])
-    V = flatten_toward(V, nose_c, (0.72, 0.75), 0.45, (18.0, 22.0, 20.0), 0.7, 2.0)
-    # Small mouth.
-    m = h.region("mouth")
-    mc = m.mean(axis=0)
-    V = flatten_toward(V, mc + [0.0, 0.0, -2.0], (0.66, 0.8), 0.6, (24.0, 11.0, 20.0), 1.0, 2.4)
-    # Big eyes: scale each eye about its centre (moved slightly outward so they stay apart).
-    for side in ("eye_left", "eye_right"):
-        e = h.region(side)
-        ec = e.mean(axis=0)
-        ec[0] *= 1.08
-        V = scale_about(V, ec, (1.48, 1.48, 1.05), (15.0, 11.0, 15.0), 0.6, 3.6)
-    # Smooth away the human detail (orbital rims, lid folds), keeping the openings' rims.
-    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 40)
-    return symmetrise(V, t.mirror)
+    # A button nose (mostly in depth), a small mouth, big eyes (their centres moved slightly
+    # outward so they stay apart).
+    return cute_features(V, t, h, nose=((0.72, 0.75), 0.45), mouth=((0.66, 0.8), 0.6),
+                         eyes=((1.48, 1.48, 1.05), 1.08, 3.6), smooth=40)
 
 
 def sculpt_goblin(t, h: Handles) -> np.ndarray:
@@ -308,19 +344,10 @@ def sculpt_anime(t, h: Handles) -> np.ndarray:
     y = V[:, 1]
     V[:, 0] *= 1.0 - 0.24 * (1.0 - ramp(y, -85.0, 0.0))
     V = translate(V, h.p("outline_7"), [0.0, 5.0, 2.0], (35.0, 30.0, 40.0), 0.0, 1.2)
-    # Tiny nose, mostly flattened into the face.
-    V = flatten_toward(V, np.array([0.0, -6.0, 76.0]), (0.55, 0.62), 0.32, (18.0, 22.0, 20.0),
-                       0.7, 2.0)
-    # Tiny mouth.
-    mc = h.region("mouth").mean(axis=0)
-    V = flatten_toward(V, mc + [0.0, 0.0, -2.0], (0.5, 0.7), 0.55, (24.0, 11.0, 20.0), 1.0, 2.4)
-    # Huge eyes, a little taller than wide, centres moved outward so they stay apart.
-    for side in ("eye_left", "eye_right"):
-        ec = h.region(side).mean(axis=0)
-        ec[0] *= 1.10
-        V = scale_about(V, ec, (1.62, 1.78, 1.0), (15.0, 11.0, 15.0), 0.6, 4.0)
-    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 50)
-    return symmetrise(V, t.mirror)
+    # A tiny nose, mostly flattened into the face, a tiny mouth, huge eyes a little taller than
+    # wide.
+    return cute_features(V, t, h, nose=((0.55, 0.62), 0.32), mouth=((0.5, 0.7), 0.55),
+                         eyes=((1.62, 1.78, 1.0), 1.10, 4.0), smooth=50)
 
 
 def sculpt_chibi(t, h: Handles) -> np.ndarray:
@@ -334,18 +361,9 @@ def sculpt_chibi(t, h: Handles) -> np.ndarray:
     y = V[:, 1]
     V[:, 1] = y + 0.45 * ramp_integral(-y, 15.0, 60.0)
     V = chubby_cheeks(V, 3.0, 6.0, (32.0, 26.0, 30.0))
-    # Button nose and a small mouth.
-    V = flatten_toward(V, np.array([0.0, -6.0, 76.0]), (0.62, 0.62), 0.38, (18.0, 22.0, 20.0),
-                       0.7, 2.0)
-    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
-    V = flatten_toward(V, mc + [0.0, 0.0, -2.0], (0.55, 0.7), 0.6, (24.0, 11.0, 20.0), 1.0, 2.4)
-    # Big round eyes.
-    for side in ("eye_left", "eye_right"):
-        ec = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
-        ec[0] *= 1.10
-        V = scale_about(V, ec, (1.5, 1.62, 1.0), (15.0, 11.0, 15.0), 0.6, 3.8)
-    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 50)
-    return symmetrise(V, t.mirror)
+    # A button nose, a small mouth and big round eyes, centred on the shortened face.
+    return cute_features(V, t, h, nose=((0.62, 0.62), 0.38), mouth=((0.55, 0.7), 0.6),
+                         eyes=((1.5, 1.62, 1.0), 1.10, 3.8), smooth=50, on_template=False)
 
 
 def sculpt_caricature(t, h: Handles) -> np.ndarray:
@@ -370,7 +388,7 @@ def sculpt_caricature(t, h: Handles) -> np.ndarray:
     tip = V[h.idx["nose_11"]].copy()
     V = scale_about(V, tip - [0.0, 0.0, 5.0], (1.3, 1.25, 1.1), (10.0, 10.0, 10.0), 0.5, 1.8)
     # Thick lips, pushed forward.
-    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
+    mc = region_centre(V, h, "mouth")
     V = scale_about(V, mc, (1.18, 1.45, 1.0), (26.0, 13.0, 22.0), 0.9, 2.2)
     V = translate(V, mc, [0.0, 0.0, 4.0], (22.0, 13.0, 20.0), 0.4, 1.5)
     # Small, close-set eyes.
@@ -403,17 +421,17 @@ def sculpt_elf(t, h: Handles) -> np.ndarray:
     V = flatten_toward(V, np.array([0.0, -4.0, 80.0]), (0.82, 1.12), 1.35, (14.0, 24.0, 18.0),
                        0.5, 1.8)
     # Thin lips.
-    mc = V[[e["template_vertex"] for e in h.entries if e["region"] == "mouth"]].mean(axis=0)
+    mc = region_centre(V, h, "mouth")
     V = scale_about(V, mc, (0.95, 0.62, 1.0), (24.0, 12.0, 20.0), 1.0, 2.2)
     # Raised brows, almond eyes slanted up at the outer corners.
     for side in ("brow_left", "brow_right"):
-        bc = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
+        bc = region_centre(V, h, side)
         V = translate(V, bc, [0.0, 4.0, 0.0], (24.0, 10.0, 20.0), 0.3, 1.6)
     for side, sgn in (("eye_left", 1.0), ("eye_right", -1.0)):
-        ec = V[[e["template_vertex"] for e in h.entries if e["region"] == side]].mean(axis=0)
+        ec = region_centre(V, h, side)
         V = scale_about(V, ec, (1.18, 0.82, 1.0), (15.0, 10.0, 15.0), 1.1, 2.6)
         V = rotate_z_about(V, ec, sgn * np.radians(12.0), (15.0, 11.0, 15.0), 1.1, 2.6)
-    V = taubin_smooth(V, t.triangles, hole_distance_weight(t, 2.0, 9.0), 20)
+    V = smooth_detail(V, t, 20)
     return symmetrise(V, t.mirror)
 
 
@@ -529,10 +547,16 @@ def paint_eye(img, P2, h, side, liner, inner, liner_w, upper_extra, wing=None, r
     return d
 
 
-def paint_toon(P, N, h):
-    base_top, base_bottom = (0.78, 0.80, 0.98), (0.66, 0.70, 0.95)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.50, 0.50, 0.82), rim_strength=0.35)
-    P2 = P[:, :2]
+def paint_lips(img, P2, h, lips, inner, inset, lips_alpha=1.0) -> None:
+    """In place: the lips (the outer mouth landmarks' polygon) in ``lips`` at ``lips_alpha`` and
+    the mouth opening (the inner ones', shrunk by ``inset`` mm) in ``inner``."""
+    m = h.region("mouth")[:, :2]
+    outer, opening = m[0:12], m[12:20]
+    mix(img, lips, lips_alpha * aa(polygon_sdf(P2, outer)))
+    mix(img, inner, aa(polygon_sdf(P2, opening) - inset))
+
+
+def paint_toon(img, P2, h):
     # Cheek blush and a soft forehead sheen.
     for sx in (-1.0, 1.0):
         mix(img, (0.96, 0.62, 0.86), 0.55 * gauss(P2, (sx * 40.0, -10.0), 10.0, 7.5))
@@ -568,10 +592,7 @@ def paint_toon(P, N, h):
     return img
 
 
-def paint_goblin(P, N, h):
-    base_top, base_bottom = (0.50, 0.70, 0.30), (0.40, 0.62, 0.24)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.20, 0.36, 0.14), rim_strength=0.45)
-    P2 = P[:, :2]
+def paint_goblin(img, P2, h):
     # Darker brow ridge and cheek hollows, warm-ish olive cheeks.
     for sx in (-1.0, 1.0):
         mix(img, (0.27, 0.44, 0.16), 0.45 * gauss(P2, (sx * 30.0, 31.0), 22.0, 4.5))
@@ -607,10 +628,7 @@ def paint_goblin(P, N, h):
         n = h.p("nose_4" if side < 0 else "nose_6")[:2]
         mix(img, (0.15, 0.22, 0.08), 0.8 * gauss(P2, n + [-side * 2.0, 1.0], 2.2, 1.5))
     # Lips: dark purple-grey, darker mouth opening.
-    m = h.region("mouth")[:, :2]
-    outer, inner = m[0:12], m[12:20]
-    mix(img, (0.36, 0.30, 0.36), aa(polygon_sdf(P2, outer)))
-    mix(img, (0.12, 0.06, 0.08), aa(polygon_sdf(P2, inner) - 0.7))
+    paint_lips(img, P2, h, (0.36, 0.30, 0.36), (0.12, 0.06, 0.08), 0.7)
     return img
 
 
@@ -619,10 +637,7 @@ def circle(P2, c, r):
     return np.hypot(P2[:, 0] - c[0], P2[:, 1] - c[1]) - r
 
 
-def paint_anime(P, N, h):
-    base_top, base_bottom = (0.94, 0.78, 0.97), (0.88, 0.68, 0.94)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.62, 0.44, 0.80), rim_strength=0.32)
-    P2 = P[:, :2]
+def paint_anime(img, P2, h):
     # Blush with three short hatch strokes on each cheek.
     for sx in (-1.0, 1.0):
         mix(img, (0.98, 0.62, 0.80), 0.5 * gauss(P2, (sx * 38.0, -12.0), 11.0, 6.0))
@@ -647,17 +662,11 @@ def paint_anime(P, N, h):
     # Nose: a tiny shadow dot under the tip; mouth: small pink lips, dark line.
     tip = h.p("nose_11")[:2]
     mix(img, (0.66, 0.48, 0.72), 0.7 * gauss(P2, tip + [0.0, -3.0], 1.8, 1.1))
-    m = h.region("mouth")[:, :2]
-    outer, inner = m[0:12], m[12:20]
-    mix(img, (0.96, 0.58, 0.76), 0.8 * aa(polygon_sdf(P2, outer)))
-    mix(img, (0.42, 0.10, 0.26), aa(polygon_sdf(P2, inner) - 0.5))
+    paint_lips(img, P2, h, (0.96, 0.58, 0.76), (0.42, 0.10, 0.26), 0.5, lips_alpha=0.8)
     return img
 
 
-def paint_chibi(P, N, h):
-    base_top, base_bottom = (0.68, 0.94, 0.80), (0.56, 0.88, 0.72)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.30, 0.60, 0.50), rim_strength=0.34)
-    P2 = P[:, :2]
+def paint_chibi(img, P2, h):
     # Round blush discs and a forehead shine.
     for sx in (-1.0, 1.0):
         mix(img, (1.0, 0.62, 0.70), 0.75 * aa(circle(P2, (sx * 40.0, -14.0), 8.5), 2.0))
@@ -682,17 +691,11 @@ def paint_chibi(P, N, h):
     tip = h.p("nose_11")[:2]
     mix(img, (0.96, 0.62, 0.70), aa(np.hypot((P2[:, 0] - tip[0]) / 1.5, P2[:, 1] - tip[1] + 1.5)
                                     - 2.0, 0.6))
-    m = h.region("mouth")[:, :2]
-    outer, inner = m[0:12], m[12:20]
-    mix(img, (0.98, 0.56, 0.64), 0.85 * aa(polygon_sdf(P2, outer)))
-    mix(img, (0.50, 0.12, 0.22), aa(polygon_sdf(P2, inner) - 0.8))
+    paint_lips(img, P2, h, (0.98, 0.56, 0.64), (0.50, 0.12, 0.22), 0.8, lips_alpha=0.85)
     return img
 
 
-def paint_caricature(P, N, h):
-    base_top, base_bottom = (0.52, 0.66, 0.84), (0.46, 0.60, 0.80)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.14, 0.20, 0.40), rim_strength=0.6)
-    P2 = P[:, :2]
+def paint_caricature(img, P2, h):
     ink = (0.08, 0.09, 0.20)
     # Stubble over the jaw and upper lip: a fixed hexagonal grid of small dots.
     gy, gx = np.mgrid[-90.0:-20.0:2.6, -60.0:60.0:2.6]
@@ -754,10 +757,7 @@ def paint_caricature(P, N, h):
     return img
 
 
-def paint_elf(P, N, h):
-    base_top, base_bottom = (0.72, 0.90, 0.93), (0.60, 0.84, 0.88)
-    img = base_shading(P, N, base_top, base_bottom, rim=(0.30, 0.52, 0.62), rim_strength=0.4)
-    P2 = P[:, :2]
+def paint_elf(img, P2, h):
     # A silver sheen along the cheekbones, a soft shadow in the hollows below.
     for sx in (-1.0, 1.0):
         d, s = polyline_dist(P2, np.array([[sx * 28.0, 2.0], [sx * 44.0, 8.0], [sx * 56.0, 18.0]]))
@@ -786,11 +786,20 @@ def paint_elf(P, N, h):
     # Nose: a faint highlight along the bridge; lips: thin, lilac.
     d, _ = polyline_dist(P2, np.array([[0.0, 18.0], [0.0, -8.0]]))
     mix(img, (1.0, 1.0, 1.0), 0.35 * (1.0 - smootherstep(d / 2.5)))
-    m = h.region("mouth")[:, :2]
-    outer, inner = m[0:12], m[12:20]
-    mix(img, (0.66, 0.54, 0.78), 0.9 * aa(polygon_sdf(P2, outer)))
-    mix(img, (0.24, 0.16, 0.32), aa(polygon_sdf(P2, inner) - 0.5))
+    paint_lips(img, P2, h, (0.66, 0.54, 0.78), (0.24, 0.16, 0.32), 0.5, lips_alpha=0.9)
     return img
+
+
+#: Each style's base shading (:func:`base_shading`): top and bottom colours, rim colour, rim
+#: strength.
+BASE = {
+    "toon": ((0.78, 0.80, 0.98), (0.66, 0.70, 0.95), (0.50, 0.50, 0.82), 0.35),
+    "goblin": ((0.50, 0.70, 0.30), (0.40, 0.62, 0.24), (0.20, 0.36, 0.14), 0.45),
+    "anime": ((0.94, 0.78, 0.97), (0.88, 0.68, 0.94), (0.62, 0.44, 0.80), 0.32),
+    "chibi": ((0.68, 0.94, 0.80), (0.56, 0.88, 0.72), (0.30, 0.60, 0.50), 0.34),
+    "caricature": ((0.52, 0.66, 0.84), (0.46, 0.60, 0.80), (0.14, 0.20, 0.40), 0.6),
+    "elf": ((0.72, 0.90, 0.93), (0.60, 0.84, 0.88), (0.30, 0.52, 0.62), 0.4),
+}
 
 
 PAINT = {"toon": paint_toon, "goblin": paint_goblin, "anime": paint_anime,
@@ -799,7 +808,7 @@ PAINT = {"toon": paint_toon, "goblin": paint_goblin, "anime": paint_anime,
 
 def paint(name, t, h, fs, size=TEXTURE_SIZE):
     P, N, covered, _inside = texel_geometry(t, fs, size)
-    img = PAINT[name](P, N, h)
+    img = PAINT[name](base_shading(P, N, *BASE[name]), P[:, :2], h)
     # Texels no triangle reaches (none with a full gutter) take the base colour of the chart.
     if not covered.all():
         img[~covered] = img[covered].mean(axis=0)

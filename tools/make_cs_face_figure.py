@@ -1,4 +1,4 @@
-"""docs/cs_face_wrap.png: make-cs-face on the three test characters (tools/cs_face_test_meshes.py):
+"""docs/cs_face_wrap.png: make-cs-face on the four test characters (tools/cs_face_test_meshes.py):
 the character (its own topology, colours from its texture or material), the wrapped CS-face (the
 template's 2,041 vertices, coloured from its transferred texture; 3/4 view too) and the texture.
 Landmarks given (--landmarks: the construction's ground truth); docs/addon.md gives the numbers
@@ -89,9 +89,9 @@ def main(argv=None) -> int:
         axes[r, 3].axis("off")
         axes[r, 3].set_title(f"texture.png ({rep['texture']['source']})", fontsize=10)
     fig.suptitle("make-cs-face: characters in other topologies wrapped as CS-faces "
-                 "(ICT-FaceKit MIT and MakeHuman CC0 heads, stylised by tools/"
-                 "cs_face_test_meshes.py)", fontsize=11)
-    fig.tight_layout()
+                 "(ICT-FaceKit MIT and MakeHuman CC0 heads stylised, and a procedural head, "
+                 "by tools/cs_face_test_meshes.py)", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 0.985))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=70)
     print(f"wrote {out}")

@@ -4,6 +4,7 @@ and the Blender-version differences they hide (nothing here knows FaceSketch's o
 import bpy
 import numpy as np
 
+from . import blender_versions as _versions
 from .errors import FaceSketchError
 from facesketch.core import blender_logic as bl
 
@@ -13,37 +14,11 @@ from facesketch.core import blender_logic as bl
 #: ``loop_start``); before, it has to be written too.
 LOOP_TOTAL_WRITABLE = not bpy.types.MeshPolygon.bl_rna.properties["loop_total"].is_readonly
 
-#: Principled BSDF inputs renamed in Blender 4.0: the 4.0+ name first, then the 3.x name.
-BSDF_INPUT_NAMES = {
-    "Specular": ("Specular IOR Level", "Specular"),
-    "Subsurface": ("Subsurface Weight", "Subsurface"),
-    "Transmission": ("Transmission Weight", "Transmission"),
-    "Coat": ("Coat Weight", "Clearcoat"),
-    "Coat Roughness": ("Coat Roughness", "Clearcoat Roughness"),
-    "Sheen": ("Sheen Weight", "Sheen"),
-    "Emission": ("Emission Color", "Emission"),
-}
-
-
-def bsdf_input(node, name):
-    """The input socket ``name`` of a Principled BSDF under this Blender's name for it
-    (BSDF_INPUT_NAMES); KeyError if it has none."""
-    for n in BSDF_INPUT_NAMES.get(name, (name,)):
-        sock = node.inputs.get(n)
-        if sock is not None:
-            return sock
-    raise KeyError(f"{node.name}: no input {name!r}")
-
-
-def node_tree(idblock, enable=False):
-    """The node tree a material (or world) shades with, or None. ``enable`` switches its nodes
-    on first: ``use_nodes`` before Blender 5.0, which deprecates it (a 5.0+ material always
-    uses its node tree)."""
-    if bpy.app.version >= (5, 0, 0):
-        return idblock.node_tree
-    if enable:
-        idblock.use_nodes = True
-    return idblock.node_tree if idblock.use_nodes else None
+#: The node-tree differences (BSDF socket names, ``use_nodes``) live in blender_versions, which
+#: tools/blender shares.
+BSDF_INPUT_NAMES = _versions.BSDF_INPUT_NAMES
+bsdf_input = _versions.bsdf_input
+node_tree = _versions.node_tree
 
 
 # ---------------------------------------------------------------- meshes, images, materials

@@ -67,9 +67,31 @@ def set_keys(obj, keys: "ck.CartoonKeys", value: float) -> None:
     obj.data.update()
 
 
-def set_mix_material(obj, name, image0, image1) -> None:
+def add_driven_keys(obj, basis_mm, keys: "ck.CartoonKeys", key_id, offset=None) -> None:
+    """Append the slider's keys (Cartoon and the correctives) to a mesh that has its Basis (and
+    maybe other keys, e.g. the head's 57 expressions): each key = ``basis_mm`` + its offset
+    (``offset(o)``: the #V by 3 mm offset for this mesh from the keys' own, default as is),
+    driven by the Cartoon value of the shape-key datablock ``key_id`` (the slider cartoon's):
+    Cartoon itself follows the value, each corrective the hat of it, the drivers the face's
+    keys have (set_keys), so one slider moves the face, its head and the head's parts."""
+    offset = offset or (lambda o: o)
+    basis_mm = np.asarray(basis_mm, np.float64)
+    kb = obj.shape_key_add(name=ck.KEY_NAME, from_mix=False)
+    _key_positions(kb, basis_mm + offset(keys.cartoon))
+    kb.slider_min, kb.slider_max = 0.0, 1.0
+    _drive(kb.driver_add("value"), key_id, VAR)
+    for c in keys.correctives:
+        cb = obj.shape_key_add(name=c.name, from_mix=False)
+        cb.value = 0.0  # its driver sets it (Blender 5 adds a key at value 1)
+        _key_positions(cb, basis_mm + offset(c.offset))
+        _drive(cb.driver_add("value"), key_id, ck.hat_expression(VAR, c.lo, c.weight, c.hi))
+    obj.data.update()
+
+
+def set_mix_material(obj, name, image0, image1, key_id=None) -> None:
     """The object's material: image1 (the texture at slider 1) and image0 (at 0) mixed by a Mix
-    node whose factor is driven by the Cartoon key's value."""
+    node whose factor is driven by the Cartoon key's value (of ``key_id``, the shape-key
+    datablock holding the slider; default the object's own)."""
     mat, nt, bsdf, tex1 = bd.image_material(name, image1)
     tex0 = nt.nodes.get(TEXTURE_0_NODE) or nt.nodes.new("ShaderNodeTexImage")
     tex0.name = tex0.label = TEXTURE_0_NODE
@@ -90,7 +112,8 @@ def set_mix_material(obj, name, image0, image1) -> None:
     bd.skin_shading(bsdf)
     factor = mix.inputs[0]
     factor.driver_remove("default_value")
-    _drive(factor.driver_add("default_value"), obj.data.shape_keys, VAR)
+    _drive(factor.driver_add("default_value"),
+           obj.data.shape_keys if key_id is None else key_id, VAR)
     bd.set_material(obj, mat)
 
 

@@ -10,7 +10,6 @@ from . import preferences
 from .errors import FaceSketchError
 from facesketch.core import cartoon
 from facesketch.core import options
-from facesketch.core.paths import project_data_dir
 from facesketch.core import session as _session
 
 #: Loaded CS-faces by the size and mtime of face.obj and of its texture: a style is read once
@@ -44,23 +43,20 @@ def library(context=None, problems: list | None = None) -> list[tuple[str, str, 
 _LIBRARY: dict = {"key": None, "items": []}
 
 
-def _folder_stamp(folder) -> tuple:
-    """The mtimes of a folder and of its sub-folders (a face added, removed or renamed in one
-    changes them), without reading any file; () for a missing or unreadable folder."""
-    try:
-        p = Path(folder).expanduser()
-        return (p.stat().st_mtime_ns,
-                *(c.stat().st_mtime_ns for c in sorted(p.iterdir()) if c.is_dir()))
-    except OSError:
-        return ()
+def _library_key(context=None) -> tuple:
+    """What the menus' library is listed from: the preference's text and the .blend's path (a
+    ``//`` folder is relative to it). No file system call: a redraw stats nothing."""
+    prefs = preferences.get(context)
+    return (getattr(prefs, "cs_face_folders", "") if prefs is not None else "",
+            bpy.data.filepath)
 
 
 def cached_library(context=None) -> list[tuple[str, str, Path]]:
     """``library`` for menus drawn on every redraw: listed again only when the preference's
-    folders or their (and the bundled folder's) mtimes change, so a redraw reads no OBJ/MTL."""
-    folders = designer_folders(context)
-    bundled = project_data_dir() / "cartoon"
-    key = (tuple(folders), tuple(_folder_stamp(f) for f in (bundled, *folders)))
+    folders (or the .blend's path) change, or by the explicit refresh (``refresh``: Refresh
+    Cartoon Styles, turning on Blend styles), so a redraw reads no file and stats no folder: a
+    face added to a folder appears in the menus after Refresh."""
+    key = _library_key(context)
     if key != _LIBRARY["key"]:
         _LIBRARY["items"] = library(context)
         _LIBRARY["key"] = key
@@ -68,12 +64,14 @@ def cached_library(context=None) -> list[tuple[str, str, Path]]:
 
 
 def refresh(scene, context=None) -> list[str]:
-    """Fill the scene's style list from the library, keeping the weights already set. Returns
-    the problems met (folders that cannot be read), for the caller to report."""
+    """Fill the scene's style list from the library, keeping the weights already set (the
+    menus' cached library is this listing from now on). Returns the problems met (folders
+    that cannot be read), for the caller to report."""
     problems: list[str] = []
     s = scene.facesketch
     old = {st.path: st.weight for st in s.cartoon_styles}
     lib = library(context, problems)
+    _LIBRARY["items"], _LIBRARY["key"] = lib, _library_key(context)  # the menus' too
     s.cartoon_styles.clear()
     for _ident, label, path in lib:
         st = s.cartoon_styles.add()

@@ -23,6 +23,8 @@ from facesketch.core import blender_logic as bl
 COLLECTION = "FaceSketch CS-Face Landmarks"
 #: Empties are detected points while they stay within this (mm) of where they were placed.
 MOVED_MM = 0.05
+#: The landmark empties are named this plus the landmark's name ("CS nose.tip").
+EMPTY_PREFIX = "CS "
 
 
 def _character(context):
@@ -102,6 +104,15 @@ def _remove_collection():
         bpy.data.collections.remove(coll)
 
 
+def _unmoved(empty, model_pos) -> bool:
+    """Whether an empty is still where Place CS-Face Landmarks put it (its ``fs_detected``
+    position, model mm, within MOVED_MM). An empty without it (added by hand) is given."""
+    d = empty.get("fs_detected")
+    if d is None or len(d) != 3:
+        return False
+    return bool(np.linalg.norm(np.asarray(d, np.float64) - model_pos) <= MOVED_MM)
+
+
 class FACESKETCH_OT_place_cs_face_landmarks(_Base, bpy.types.Operator):
     """Find the 83 landmarks on the selected mesh (a front drawing of it and the detector) and
     put them on it as empties you can move before Make CS-Face from Selected"""
@@ -115,10 +126,12 @@ class FACESKETCH_OT_place_cs_face_landmarks(_Base, bpy.types.Operator):
         with Progress(context, "placing the CS-face landmarks") as progress:
             wm = _wrap_model(context, progress)
             progress(0.2, "reading the mesh")
-            mesh, _ = wrap.prepare_mesh(character_mesh(context, obj))
+            mesh, _ = wrap.prepare_mesh(character_mesh(context, obj), f"'{obj.name}'",
+                                        caller="blender")
             progress(0.4, "detecting the landmarks on a front drawing")
-            pts, ok, _ = wrap.detect_landmarks(wm, mesh, where=f"'{obj.name}'",
-                                             caller="blender")
+            _, ok, info = wrap.detect_landmarks(wm, mesh, where=f"'{obj.name}'",
+                                                caller="blender")
+            pts = info["all_points"]
         # nothing was added before here: a refusal leaves the scene as it was
         _remove_collection()
         coll = bpy.data.collections.new(COLLECTION)
@@ -126,16 +139,22 @@ class FACESKETCH_OT_place_cs_face_landmarks(_Base, bpy.types.Operator):
         coll["fs_character"] = obj.name
         pos = bl.model_to_blender(pts)
         size = 0.004 * max(obj.dimensions) / 0.25 if max(obj.dimensions) > 0 else 0.004
-        for i in np.flatnonzero(ok):
-            e = bpy.data.objects.new(f"CS {bl.landmark_name(int(i))}", None)
-            e.empty_display_type = 'SPHERE'
-            e.empty_display_size = size
+        for i in range(83):
+            e = bpy.data.objects.new(f"{EMPTY_PREFIX}{bl.landmark_name(i)}", None)
+            sure = bool(ok[i])
+            # unsure points (outline, unpainted brows, no line under them): a smaller cube,
+            # not given to the fit unless moved
+            e.empty_display_type = 'SPHERE' if sure else 'CUBE'
+            e.empty_display_size = size if sure else 0.5 * size
             e.location = pos[i]
-            e["fs_index"] = int(i)
+            e["fs_index"] = i
             e["fs_detected"] = [float(c) for c in pts[i]]
+            e["fs_unsure"] = not sure
             coll.objects.link(e)
-        self.report({'INFO'}, f"{int(ok.sum())} landmarks on '{obj.name}' (the others are left to "
-                              "the surface fit); move them if needed, then Make CS-Face")
+        self.report({'INFO'}, f"83 landmarks on '{obj.name}': {int(ok.sum())} sure (spheres), "
+                              f"{83 - int(ok.sum())} unsure (small cubes, left to the surface "
+                              "fit unless you move them); move the wrong ones, then Make "
+                              "CS-Face")
 
 
 class FACESKETCH_OT_make_cs_face_from_selected(_Base, bpy.types.Operator):
@@ -161,15 +180,19 @@ class FACESKETCH_OT_make_cs_face_from_selected(_Base, bpy.types.Operator):
             if empties:
                 pts = np.zeros((83, 3))
                 obs = np.zeros(83, bool)
-                moved = False
+                # only the empties the artist moved are given (full weight); the others stay
+                # detected points (soft, released in the fine levels of the fit)
+                detected = np.zeros(83, bool)
                 for e in empties:
                     i = int(e["fs_index"])
                     if 0 <= i < 83:
                         pts[i] = bl.blender_to_model(np.asarray(e.matrix_world.translation))[0]
-                        obs[i] = True
-                        d = np.asarray(e.get("fs_detected", pts[i]), np.float64)
-                        moved |= bool(np.linalg.norm(d - pts[i]) > MOVED_MM)
-                landmarks, detected = (pts, obs), not moved
+                        unmoved = _unmoved(e, pts[i])
+                        # an unsure point the artist left alone is not used (the surface fits
+                        # it); moved, it is given
+                        obs[i] = not (unmoved and e.get("fs_unsure", False))
+                        detected[i] = unmoved
+                landmarks = (pts, obs)
             progress(0.3, "fitting the template" if empties else "detecting the landmarks")
 
             def say(msg):
@@ -185,8 +208,9 @@ class FACESKETCH_OT_make_cs_face_from_selected(_Base, bpy.types.Operator):
         if r != {'FINISHED'}:
             raise FaceSketchError(f"{out / 'face.obj'}: written but could not be imported")
         lr = w.report["landmark_residual_mm"]
-        self.report({'INFO'}, f"CS-face of '{obj.name}' in {out}: landmark residual mean "
-                              f"{lr['mean']:.2f} mm, no folds")
+        src = w.report["landmarks"]["source"]
+        self.report({'INFO'}, f"CS-face of '{obj.name}' in {out}: landmarks {src}, landmark "
+                              f"residual mean {lr['mean']:.2f} mm, no folds")
 
     def _folder(self, obj) -> Path:
         name = re.sub(r"[^A-Za-z0-9_.-]+", "_", obj.name).strip("._") or "character"

@@ -1,6 +1,7 @@
-"""FaceSketch Face and FaceSketch Cartoon: solved from the scene's landmarks (the session's
-solve), textured (the texture synthesizer), placed over the sketch; the cartoon face (CS-face)
-read from its Blender object."""
+"""FaceSketch Face and FaceSketch Cartoon: solved from the scene's landmarks by the pipeline's
+stages (``scene_request`` builds the pipeline.Request; ``pipeline.geometry`` through the
+session's cache, ``pipeline.texture``), placed over the sketch; the cartoon face (CS-face) read
+from its Blender object."""
 
 from pathlib import Path
 
@@ -59,42 +60,81 @@ def discard_texture_job() -> None:
         feedback.end()
 
 
-def synthesize_texture(context, rec, lm3, progress=None):
-    """The human texture for ``lm3``: (H x W x 3, report, synthesizer, texture_key). The face's
-    current texture is reused when the region search chooses the same subjects."""
-    s = sc.settings_of(context.scene)
-    discard_texture_job()  # one thread per synthesizer
+def scene_request(context, landmarks=None, cartoon=None):
+    """The pipeline.Request of the scene: its landmarks (``landmarks``: sc.scene_landmarks,
+    read once by the caller), settings and the preference's texture size; ``cartoon`` a
+    pipeline.Cartoon or None. The add-on's Reconstruct, Make Cartoon, live update and texture
+    job all run the pipeline's stages on it (pipeline.geometry, pipeline.texture)."""
+    from facesketch.core import pipeline
+
+    scene = context.scene
+    lf = sc.scene_landmark_file(scene, landmarks=landmarks)
+    return pipeline.Request(lf, sc.settings_of(scene),
+                            texture_size=preferences.texture_size(context), cartoon=cartoon)
+
+
+def scene_cartoon(context, blend):
+    """The pipeline.Cartoon of the scene's cartoon settings and ``blend`` ((CsFace, weight)
+    pairs, cartoon_blend)."""
+    from facesketch.core import pipeline
+
+    s = context.scene.facesketch
+    return pipeline.Cartoon(list(blend), bl.cli_word(s.cartoon_mode),
+                            color=bl.cli_word(s.cartoon_color))
+
+
+def texture_reuse(rec, request, geom):
+    """(the face's current texture and its report, or None; the texture_key of ``geom``'s
+    texture): the current texture is given to pipeline.texture, not synthesised again, when
+    the region search chooses the same subjects (the key is the search's, ~1 ms)."""
     sess = _session.get()
-    synth = rec.texture_synthesizer(preferences.texture_size(context))
-    key = _session.texture_key(synth.size, synth.search(lm3, s.gender, s.ethnicity, s.skin_tone),
-                               s.skin_tone)
+    s = request.settings
+    synth = rec.texture_synthesizer(request.texture_size)
+    key = _session.texture_key(synth.size, synth.search(geom.landmarks3d, s.gender, s.ethnicity,
+                                                        s.skin_tone), s.skin_tone)
     if key == sess.face_texture_key and sess.face_texture is not None:
-        return sess.face_texture, {"reused": True}, synth, key
-    if progress:
-        progress(0.6, "synthesising the skin texture")
-    img, report = synth.synthesize(lm3, s.gender, s.ethnicity, s.skin_tone)
-    if progress:
-        progress(0.9, "skin texture done")
-    return img, report, synth, _session.texture_key(synth.size, report["regions"],
-                                                    report["skin_tone"])
+        return (sess.face_texture, {"reused": True}), key
+    return None, key
+
+
+def make_texture(context, rec, request, geom, progress=None):
+    """The pipeline's texture stage for ``geom`` (the human texture; the cartoon's too when
+    ``request.cartoon``): (pipeline.Texture, the human texture's texture_key). The face's
+    current texture is reused when the region search chooses the same subjects."""
+    from facesketch.core import pipeline
+
+    discard_texture_job()  # one thread per synthesizer
+    human, key = texture_reuse(rec, request, geom)
+    steps = {"skin texture": (0.6, "synthesising the skin texture"),
+             "cartoon texture": (0.92, "cartoon texture")}
+    tex = pipeline.texture(rec, request, geom, human=human,
+                           progress=(lambda stage: progress(*steps[stage])) if progress else None)
+    if human is None:
+        key = _session.texture_key(request.texture_size, tex.report["regions"],
+                                   tex.report["skin_tone"])
+    return tex, key
 
 
 def solve_face(context, rec, with_texture=True, progress=None):
-    """Scene landmarks -> FaceSketch Face (created or updated). Returns the object and solve."""
+    """Scene landmarks -> FaceSketch Face (created or updated), through the pipeline's stages:
+    geometry (session.solve: pipeline.geometry, kept as the session's last solve) and, with
+    ``with_texture``, texture (pipeline.texture). Live update calls it without texture.
+    Returns the object and the pipeline.Geometry."""
     scene = context.scene
     landmarks = sc.scene_landmarks(scene)
-    lf = sc.scene_landmark_file(scene, landmarks=landmarks)
-    settings = sc.settings_of(scene)
+    request = scene_request(context, landmarks)
     sess = _session.get()
     try:
-        settings.validate()
-        solve = sess.solve(rec, lf, settings)
+        solve = sess.solve(rec, request)
     except ValueError as exc:
         raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
     placement = face_placement(scene, rec, solve.vertices, landmarks)
     image = None
     if with_texture:
-        img, _report, _synth, key = synthesize_texture(context, rec, solve.landmarks3d, progress)
+        tex, key = make_texture(context, rec, request, solve, progress)
+        if progress and not tex.report.get("reused"):
+            progress(0.9, "skin texture done")
+        img = tex.human
         name = bl.FACE_IMAGE
         image = bpy.data.images.get(name)
         if image is None or key != sess.face_texture_key or image.is_dirty or \
@@ -105,6 +145,12 @@ def solve_face(context, rec, with_texture=True, progress=None):
                       bl.FACE_OBJECT)
     place_object(obj, landmarks[0], placement)
     obj["facesketch_fit_rms_mm"] = placement.rms_local * 1000.0
+    from . import uncertainty_attr
+
+    if with_texture:  # a full Reconstruct (live re-solves come without texture)
+        uncertainty_attr.set_uncertainty(obj, rec, request, solve)
+    else:  # a live re-solve: the shape moved, the old uncertainty map is dropped
+        uncertainty_attr.mark_stale(obj)
     return obj, solve
 
 
@@ -146,14 +192,76 @@ def cs_face_from_object(rec, obj):
     return CsFace(Path(obj.name), v, Path(im.filepath or im.name), tex)
 
 
-def add_cs_face_object(context, name, vertices_mm, rec, texture_img, where_x=-0.3):
+#: The collection imported and new CS-faces go into: shown in the viewport, never rendered
+#: (the cartoon is built from their mesh data, they are not part of the picture).
+CS_FACE_COLLECTION = "FaceSketch CS-Faces"
+#: Where the CS-faces sit: left of the sketch, one slot per face along -x (m), so they do not
+#: overlap each other (a face is ~0.15 m wide).
+CS_FACE_X0, CS_FACE_SPACING = -0.3, 0.2
+#: The file a CS-face object was imported from (re-importing that file replaces it).
+CS_FACE_SOURCE = "facesketch_cs_face_source"
+
+
+def cs_face_collection(scene):
+    """The scene's "FaceSketch CS-Faces" collection (made if needed; excluded from render)."""
+    coll = bpy.data.collections.get(CS_FACE_COLLECTION)
+    if coll is None:
+        coll = bpy.data.collections.new(CS_FACE_COLLECTION)
+        coll.hide_render = True
+    if coll.name not in scene.collection.children:
+        try:
+            scene.collection.children.link(coll)
+        except RuntimeError:  # linked further down already
+            pass
+    return coll
+
+
+def _free_slot_x(coll, skip=None) -> float:
+    """The first slot's x (CS_FACE_X0, then CS_FACE_SPACING further left each) that no other
+    CS-face in the collection occupies."""
+    taken = [o.location.x for o in coll.objects if o != skip and o.type == 'MESH']
+    k = 0
+    while any(abs(x - (CS_FACE_X0 - k * CS_FACE_SPACING)) < 0.5 * CS_FACE_SPACING for x in taken):
+        k += 1
+    return CS_FACE_X0 - k * CS_FACE_SPACING
+
+
+def imported_cs_face(source):
+    """The CS-face object imported from the file ``source`` before (None if there is none)."""
+    if not source:
+        return None
+    key = str(Path(source).resolve())
+    return next((o for o in bpy.data.objects if o.type == 'MESH' and o.get(CS_FACE_SOURCE) == key),
+                None)
+
+
+def add_cs_face_object(context, name, vertices_mm, rec, texture_img, source=None):
+    """The CS-face object ``name`` (mesh on the template topology, packed texture), chosen as the
+    cartoon face. Put in the "FaceSketch CS-Faces" collection (not rendered) at a free slot left
+    of the sketch. ``source``: the file it is read from; an object imported from that file
+    before (the same style again, or a re-wrap of the same character) is replaced in place (its
+    mesh and texture; its name, location and collections are kept) rather than duplicated."""
     scene = context.scene
+    coll = cs_face_collection(scene)
+    obj = imported_cs_face(source)
     mesh = bd.build_mesh(name, vertices_mm, rec.triangles, rec.uv)
-    obj = bpy.data.objects.new(name, mesh)
-    scene.collection.objects.link(obj)
-    image = bd.image_from_array(bl.texture_image_name(name), texture_img)
-    obj.data.materials.append(bd.textured_material(name, image))
-    obj.location = (where_x, 0.0, 0.0)
+    if obj is not None:
+        old = obj.data
+        obj.data = mesh
+        mesh.name = obj.name
+        if old is not None and old.users == 0:
+            bpy.data.meshes.remove(old)
+        if obj.name not in scene.objects:  # deleted by the user, or in another scene
+            coll.objects.link(obj)
+    else:
+        obj = bpy.data.objects.new(name, mesh)
+        coll.objects.link(obj)
+        obj.location = (_free_slot_x(coll, skip=obj), 0.0, 0.0)
+        if source:
+            obj[CS_FACE_SOURCE] = str(Path(source).resolve())
+    # named after the object (a "name.001" has its own texture, not the first one's)
+    image = bd.image_from_array(bl.texture_image_name(obj.name), texture_img)
+    bd.set_material(obj, bd.textured_material(obj.name, image))
     scene.facesketch.cartoon_object = obj
     return obj
 
@@ -179,10 +287,11 @@ def cartoon_blend(context, rec) -> list:
 
 
 def build_cartoon(context, rec, progress=None):
-    """FaceSketch Cartoon (created or updated) from the scene's landmarks and cartoon face(s):
-    its surface (cartoon_surface) and its texture (the human texture's detail on the
-    cartoon's). With Cartoon > As slider, the human solve with the shape key "Cartoon" (its
-    value the weight), driven correctives and a driven texture mix (cartoon_slider)."""
+    """FaceSketch Cartoon (created or updated) from the scene's landmarks and cartoon face(s),
+    through the pipeline's stages: its surface (pipeline.geometry with the cartoon) and its
+    texture (pipeline.texture: the human texture's detail on the cartoon's). With Cartoon > As
+    slider, the human solve with the shape key "Cartoon" (its value the weight), driven
+    correctives and a driven texture mix (cartoon_slider)."""
     from . import cartoon_slider
 
     s = context.scene.facesketch
@@ -190,80 +299,92 @@ def build_cartoon(context, rec, progress=None):
     slider = bool(s.cartoon_as_shape_key)
     if slider and bl.cli_word(s.cartoon_mode) != "blend":
         raise FaceSketchError("the slider is Eq. 5's blend weight: set Mode to Blend")
-    obj, _cs, human = cartoon_surface(context, rec, blend=blend)
-    human_texture, _rep, synth, _key = synthesize_texture(context, rec, human.landmarks3d,
-                                                          progress)
-    if progress:
-        progress(0.92, "cartoon texture")
-    color = bl.cli_word(s.cartoon_color)
-    textures = [(cs.texture, w) for cs, w in blend]
+    obj, _cs, geom = cartoon_surface(context, rec, blend=blend)
+    request = geom.request
     if not slider:
         cartoon_slider.remove_mix(obj, bl.CARTOON_OBJECT)
-        tex = synth.cartoon_texture_multi(human_texture, textures, color)
-        set_cartoon_texture(context.scene, rec, bd.image_from_array(bl.CARTOON_IMAGE, tex))
+        tex, _key = make_texture(context, rec, request, geom, progress)
+        set_cartoon_texture(context.scene, rec, bd.image_from_array(bl.CARTOON_IMAGE,
+                                                                    tex.cartoon))
         if s.output == 'HEAD':  # the cartoon head (issue 13): FaceSketch Cartoon Head
             from . import head_objects
 
-            head_objects.build_cartoon_head(context, rec, obj, tex, sum(w for _c, w in blend))
+            head_objects.build_cartoon_head(context, rec, obj, tex.cartoon,
+                                            request.cartoon.total_weight())
         return obj
+    # the slider: the human texture (the pipeline's texture stage without the cartoon) and the
+    # cartoon texture at the slider's two ends
+    from dataclasses import replace
+
     from facesketch.core import cartoon_keys
 
-    settings = sc.settings_of(context.scene)
+    human, _key = make_texture(context, rec, replace(request, cartoon=None), geom, progress)
+    if progress:
+        progress(0.92, "cartoon texture")
+    synth = rec.texture_synthesizer(request.texture_size)
+    color = request.cartoon.color
+    textures = [(cs.texture, w) for cs, w in blend]
     total = sum(w for _cs, w in blend)
     try:
-        keys = cartoon_keys.build_keys(cartoon_keys.blend_solver(rec, blend, human.landmarks3d,
-                                                                 settings))
+        solver = cartoon_keys.blend_solver(rec, blend, geom.landmarks3d, request.settings)
+        keys = cartoon_keys.build_keys(solver)
     except ValueError as exc:
         raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
     cartoon_slider.set_keys(obj, keys, total)
-    t0, t1 = cartoon_keys.texture_end_points(synth, human_texture, textures, color)
+    t0, t1 = cartoon_keys.texture_end_points(synth, human.human, textures, color)
     cartoon_slider.set_mix_material(obj, bl.CARTOON_OBJECT,
                                     bd.image_from_array(bl.CARTOON_IMAGE + " 0", t0),
                                     bd.image_from_array(bl.CARTOON_IMAGE, t1))
+    if s.output == 'HEAD':  # the slider's cartoon head (issue 13): driven by its Cartoon key
+        from . import head_objects
+
+        if progress:
+            progress(0.96, "cartoon head")
+        head_objects.build_slider_cartoon_head(context, rec, obj, keys, solver, human.human, t1)
     return obj
 
 
 def cartoon_surface(context, rec, human=None, blend=None):
-    """FaceSketch Cartoon's surface and placement from the scene's landmarks and cartoon face
-    (the object is created if needed; its texture is left as it is). Returns (object, CsFace,
-    the human solve). ``human``: the face's solve of these landmarks, if there is one (live
-    update). ``blend``: the (CsFace, weight) list to use (default cartoon_blend). The
+    """FaceSketch Cartoon's surface and placement from the scene's landmarks and cartoon face:
+    the pipeline's geometry stage with the scene's cartoon (the object is created if needed;
+    its texture is left as it is). Returns (object, CsFace, the pipeline.Geometry: the human
+    surface and the cartoon's, its request the scene's with the cartoon). ``human``: the
+    face's geometry of these landmarks, if there is one (live update: only the cartoon is
+    solved). ``blend``: the (CsFace, weight) list to use (default cartoon_blend). The
     session's last solve stays the face's. A slider cartoon's shape keys are removed (the
     surface is baked)."""
     from . import cartoon_slider
 
     scene = context.scene
-    s = scene.facesketch
     blend = blend if blend is not None else cartoon_blend(context, rec)
     cs = blend[0][0]
     landmarks = sc.scene_landmarks(scene)
-    lf = sc.scene_landmark_file(scene, landmarks=landmarks)
-    settings = sc.settings_of(scene)
-    mode = bl.cli_word(s.cartoon_mode)
     sess = _session.get()
-    keep = sess.last_solve
     try:
-        if human is None:
-            human = sess.solve(rec, lf, settings)
-        if len(blend) == 1 and not s.cartoon_use_styles:
-            toon = sess.solve(rec, lf, settings, cartoon=(cs, mode, blend[0][1]))
-        else:
-            toon = sess.solve(rec, lf, settings, cartoon=(blend, mode, None))
+        request = scene_request(context, landmarks, scene_cartoon(context, blend))
+        geom = sess.solve(rec, request, human)  # a cartoon request: not the face's last solve
     except ValueError as exc:
         raise FaceSketchError(f"the landmarks do not fit: {exc}") from None
-    finally:
-        if keep is not None:
-            sess.last_solve = keep
+    if sess.last_solve is None:  # no face solved yet: this one's human surface is the face's
+        from dataclasses import replace
+
+        sess.last_solve = replace(geom, request=replace(request, cartoon=None), cartoon=None,
+                                  report={k: v for k, v in geom.report.items() if k != "cartoon"})
     cartoon_slider.clear_keys(bpy.data.objects.get(bl.CARTOON_OBJECT))
-    obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, toon.vertices, rec,
+    obj = face_object(scene, bl.CARTOON_OBJECT, bl.CARTOON_OBJECT, geom.cartoon, rec,
                       None, bl.CARTOON_OBJECT)
-    hp = face_placement(scene, rec, human.vertices, landmarks)
-    cp = face_placement(scene, rec, toon.vertices, landmarks)
-    cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(human.vertices, hp)
+    hp = face_placement(scene, rec, geom.vertices, landmarks)
+    cp = face_placement(scene, rec, geom.cartoon, landmarks)
+    cp = cp.shifted(bl.CARTOON_GAP * bl.face_width_local(geom.vertices, hp)
                     + hp.translation[0] - cp.translation[0])
     place_object(obj, landmarks[0], cp)
     obj["facesketch_cartoon_of"] = bl.FACE_OBJECT
-    return obj, cs, human
+    # the cartoon head (issue 13) follows its cartoon (the slider keys were just cleared; a
+    # slider cartoon head is built after this, by build_cartoon)
+    from . import head_objects
+
+    head_objects.follow_cartoon_head(rec, obj, geom.cartoon)
+    return obj, cs, geom
 
 
 def set_cartoon_texture(scene, rec, image) -> None:

@@ -98,17 +98,28 @@ def end(context=None) -> None:
 class Progress:
     """``with Progress(context, "building the cartoon") as progress: progress(0.5, "...")``."""
 
-    def __init__(self, context, text="working"):
+    def __init__(self, context, text="working", lazy=False):
+        """``lazy``: begin (print ``text``, show the progress) only at the first progress call,
+        and end only if it began: for "loading the model", which is said only when the model
+        is actually loaded (Session.reconstructor reports progress only then)."""
         self.context = context
         self.text = text
+        self.lazy = lazy
+        self.begun = False
 
     def __enter__(self):
-        begin(self.text, self.context)
+        if not self.lazy:
+            begin(self.text, self.context)
+            self.begun = True
         return self
 
     def __call__(self, fraction, text=""):
+        if not self.begun:
+            begin(self.text, self.context)
+            self.begun = True
         update(fraction, text, self.context)
 
     def __exit__(self, *exc):
-        end(self.context)
+        if self.begun:
+            end(self.context)
         return False

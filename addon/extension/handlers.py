@@ -100,7 +100,7 @@ def live_resolve(context=None, scene=None):
     if rec is None:
         # a reopened .blend (or a new session) with Live update on: the face was reconstructed
         # before, so load the model now rather than ignore the drag
-        with Progress(ctx, "loading the model for live update") as progress:
+        with Progress(ctx, "loading the model for live update", lazy=True) as progress:
             rec = sc.reconstructor(ctx, progress)
     face, solve = faces.solve_face(ctx, rec, with_texture=False)
     head_ms = head_objects.live_update(rec, face, solve.vertices)  # None: no head
@@ -221,7 +221,7 @@ def rearm_step():
             return None
         ctx = _Ctx(bpy.context, scene)
         if _session.get().loaded(preferences.model_dir(ctx)) is None:
-            with Progress(ctx, "loading the model for live update") as progress:
+            with Progress(ctx, "loading the model for live update", lazy=True) as progress:
                 sc.reconstructor(ctx, progress)
     except Exception as exc:  # noqa: BLE001 - a timer must never raise
         print(f"FaceSketch: live update after loading: {exc}")

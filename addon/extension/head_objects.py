@@ -1,6 +1,6 @@
 """The head output's objects: ``FaceSketch Head`` (hm08 head and neck, the head texture, one
 shape key per expression) and its parts as children (``FaceSketch Eyes`` ...), built from the
-head core (``facesketch.core.head.make_head``) and kept up to date by live update.
+head stage (``facesketch.core.pipeline.head_of``) and kept up to date by live update.
 
 The arrays come from ``facesketch.core.blender_head`` (bpy-free); this module only puts them
 into Blender. Shape keys in Blender are absolute positions: each key is written as basis +
@@ -19,9 +19,11 @@ from mathutils import Matrix
 
 from facesketch.core import blender_head as bh
 from facesketch.core import blender_logic as bl
+from facesketch.core import pipeline
 from facesketch.core import session as _session
 
 from . import blender_data as bd
+from . import scene as sc
 from .errors import FaceSketchError
 
 #: The deltas the keys were last written with: {"mesh": name, "names": [...], "deltas": [E, 3V]}
@@ -30,6 +32,11 @@ _KEYS: dict = {}
 _PART_KEYS: dict = {}
 #: part object name -> (kind, proxy, texture): what HeadModel.part needs to fit it again
 _PARTS: dict = {}
+#: The cartoon head's (FaceSketch Cartoon Head) cached deltas and part sources, as the three
+#: above (it follows the cartoon's re-solve when Cartoon follows is on: follow_cartoon_head).
+_CARTOON_KEYS: dict = {}
+_CARTOON_PART_KEYS: dict = {}
+_CARTOON_PARTS: dict = {}
 #: Milliseconds each live re-solve spent on the head (HeadModel.solve, parts, keys, foreach_set).
 TIMINGS: list = []
 #: The last live update's steps (ms): solve (HeadModel.solve), keys (mesh + 57 keys), parts.
@@ -40,6 +47,9 @@ def forget() -> None:
     """Drop the cached deltas and part sources (undo, redo, file load: read them again)."""
     _KEYS.clear()
     _PART_KEYS.clear()
+    _CARTOON_KEYS.clear()
+    _CARTOON_PART_KEYS.clear()
+    _CARTOON_PARTS.clear()
     _PARTS.clear()
 
 
@@ -184,7 +194,8 @@ def write_keys(obj, names, deltas_b, basis_co, cache=None) -> None:
             obj.shape_key_clear()
         obj.shape_key_add(name=bh.BASIS, from_mix=False)
         for n in names:
-            obj.shape_key_add(name=n, from_mix=False)
+            # off at first: Blender 5 adds a new key at value 1 (4.x at 0)
+            obj.shape_key_add(name=n, from_mix=False).value = 0.0
         keys = mesh.shape_keys
         keys.use_relative = True
     blocks = keys.key_blocks
@@ -252,13 +263,10 @@ def build(context, rec, face_obj, texture_key=None):
     sess = _session.get()
     head_mod, _hm, _tab = head_core(rec)
     iris, brows = options(scene)
-    tone = np.asarray(rec.model.skin_tones.means)[int(scene.facesketch.skin_tone)]
-    tex = sess.face_texture
     try:
-        out = head_mod.make_head(rec, sess.last_solve.vertices, iris, brows, face_texture=tex,
-                                 texture_subject=bh.texture_subject(texture_key or
-                                                                    sess.face_texture_key),
-                                 skin_rgb=tone)
+        out = pipeline.head_of(rec, sess.last_solve.vertices, sc.settings_of(scene), iris, brows,
+                               sess.face_texture,
+                               bh.texture_subject(texture_key or sess.face_texture_key))
     except (OSError, ValueError) as exc:
         raise FaceSketchError(f"the head: {exc}") from None
     obj = head_objects_of(scene, out, face_obj, bh.HEAD_OBJECT, bh.PART_OBJECTS, _KEYS,
@@ -314,33 +322,111 @@ def head_objects_of(scene, out, face_obj, head_name, part_names, keys, part_keys
     return obj
 
 
-def build_cartoon_head(context, rec, cartoon_obj, texture, weight):
-    """Make Cartoon with Output: Head: the cartoon face (``cartoon_obj``, FaceSketch Cartoon,
-    its vertices read back in mm) stitched into a head as make_head does for ``--output head
-    --cartoon``: FaceSketch Cartoon Head with its parts (FaceSketch Cartoon Eyes, ...), its
-    texture the cartoon texture ``texture`` Poisson-blended into the skin with the cartoon's
-    colour across the head (Eq. 5's ``weight``: the skin's detail kept by 1 - weight), the same
-    57 keys. The cartoon face is hidden under it. Not followed by live update (Make Cartoon
-    again). Returns the head object."""
-    scene = context.scene
-    sess = _session.get()
-    head_mod, _hm, _tab = head_core(rec)
-    iris, brows = options(scene)
-    verts = bd.mesh_vertices_mm(cartoon_obj.data).astype(np.float64)
-    try:
-        out = head_mod.make_head(rec, verts, iris, brows, face_texture=texture,
-                                 texture_subject=bh.texture_subject(sess.face_texture_key),
-                                 cartoon_weight=float(weight))
-    except (OSError, ValueError) as exc:
-        raise FaceSketchError(f"the cartoon head: {exc}") from None
-    obj = head_objects_of(scene, out, cartoon_obj, bh.CARTOON_HEAD_OBJECT,
-                          bh.CARTOON_PART_OBJECTS, {}, {}, None)
+def _show_cartoon_head(obj, cartoon_obj) -> None:
+    """The cartoon head ``obj`` and its parts shown (an Output: Face hide undone), the cartoon
+    face ``cartoon_obj`` hidden under it."""
     _set_hidden(cartoon_obj, True)
     for o in [obj] + [bpy.data.objects.get(n) for n in bh.CARTOON_PART_OBJECTS.values()]:
         if o is not None:
             _set_hidden(o, False)
             if o.get(HIDDEN_FOR_FACE):
                 del o[HIDDEN_FOR_FACE]
+
+
+def build_cartoon_head(context, rec, cartoon_obj, texture, weight):
+    """Make Cartoon with Output: Head: the cartoon face (``cartoon_obj``, FaceSketch Cartoon,
+    its vertices read back in mm) stitched into a head as make_head does for ``--output head
+    --cartoon``: FaceSketch Cartoon Head with its parts (FaceSketch Cartoon Eyes, ...), its
+    texture the cartoon texture ``texture`` Poisson-blended into the skin with the cartoon's
+    colour across the head (Eq. 5's ``weight``: the skin's detail kept by 1 - weight), the same
+    57 keys. The cartoon face is hidden under it. Its shape follows the cartoon's re-solve
+    when Cartoon follows is on (follow_cartoon_head); its texture and keys' deltas are Make
+    Cartoon's. Returns the head object."""
+    scene = context.scene
+    sess = _session.get()
+    head_mod, _hm, _tab = head_core(rec)
+    iris, brows = options(scene)
+    verts = bd.mesh_vertices_mm(cartoon_obj.data).astype(np.float64)
+    try:
+        out = pipeline.head_of(rec, verts, sc.settings_of(scene), iris, brows, texture,
+                               bh.texture_subject(sess.face_texture_key), float(weight))
+    except (OSError, ValueError) as exc:
+        raise FaceSketchError(f"the cartoon head: {exc}") from None
+    _CARTOON_KEYS.clear()
+    _CARTOON_PART_KEYS.clear()
+    _CARTOON_PARTS.clear()
+    from . import cartoon_slider
+
+    cartoon_slider.remove_mix(None, bh.CARTOON_HEAD_OBJECT)  # a slider head's Mix node
+    obj = head_objects_of(scene, out, cartoon_obj, bh.CARTOON_HEAD_OBJECT,
+                          bh.CARTOON_PART_OBJECTS, _CARTOON_KEYS, _CARTOON_PART_KEYS,
+                          _CARTOON_PARTS)
+    if "facesketch_slider_of" in obj:
+        del obj["facesketch_slider_of"]
+    _show_cartoon_head(obj, cartoon_obj)
+    return obj
+
+
+def build_slider_cartoon_head(context, rec, cartoon_obj, face_keys, face_solve, texture0,
+                              texture1):
+    """Make Cartoon with Output: Head and As slider: FaceSketch Cartoon Head is the human head
+    (make_head of the slider's basis x(0), its 57 expression keys and the parts as for the
+    head) plus the slider's keys, built by ``cartoon_keys.head_keys``: ``Cartoon`` (the head of
+    x(1) minus the head of x(0)) and the correctives, each driven by the Cartoon value of the
+    slider cartoon ``cartoon_obj`` (its keys ``face_keys``, Eq. 5's blend ``face_solve(s)``),
+    within HEAD_TOLERANCE_MM of the head of the true blend at any weight probed. The parts get
+    the same keys through their proxy rule (linear in the head's vertices) and the same
+    drivers; the material mixes the head textures at 0 (the human head's) and 1 (``texture1``,
+    the cartoon texture at weight 1, with the cartoon's colour across the head) by the same
+    value. The cartoon face is hidden under it. Returns the head object."""
+    from types import SimpleNamespace
+
+    from facesketch.core import cartoon_keys as _ck
+
+    from . import cartoon_slider
+
+    scene = context.scene
+    sess = _session.get()
+    head_mod, hm, _tab = head_core(rec)
+    iris, brows = options(scene)
+    subject = bh.texture_subject(sess.face_texture_key)
+    try:
+        out = pipeline.head_of(rec, face_keys.basis, sc.settings_of(scene), iris, brows,
+                               texture0, subject)
+        tex1, _info = head_mod.head_texturer(rec, texture1.shape[0]).make(
+            texture1, int(subject or 0), 1.0)
+        keys = _ck.head_keys(face_keys, face_solve,
+                             lambda x: hm.solve(x, info=False).all_vertices)
+    except (OSError, ValueError) as exc:
+        raise FaceSketchError(f"the cartoon head: {exc}") from None
+    _CARTOON_KEYS.clear()
+    _CARTOON_PART_KEYS.clear()
+    _CARTOON_PARTS.clear()
+    name = bh.CARTOON_HEAD_OBJECT
+    texture0_head, out.texture = out.texture, tex1  # head_objects_of's image: the one at 1
+    obj = head_objects_of(scene, out, cartoon_obj, name, bh.CARTOON_PART_OBJECTS,
+                          _CARTOON_KEYS, _CARTOON_PART_KEYS, _CARTOON_PARTS)
+    slider = cartoon_obj.data.shape_keys
+    nh = hm.n_head
+    cartoon_slider.add_driven_keys(obj, out.head.vertices, keys, slider, lambda o: o[:nh])
+    kinds = {kind: part.name for kind, part in out.parts.items()}
+    # the proxy rule is affine in the head's vertices: a key's offset maps through its linear
+    # part (the rule of the offset minus the rule of zero, the constant offsets)
+    zero = hm.parts_vertices(SimpleNamespace(all_vertices=np.zeros_like(keys.basis)), kinds)
+    for kind, part in out.parts.items():
+        pobj = bpy.data.objects.get(bh.CARTOON_PART_OBJECTS[kind])
+        if pobj is None or pobj.parent != obj or pobj.data.shape_keys is None:
+            continue
+
+        def offset(o, kind=kind):
+            v = hm.parts_vertices(SimpleNamespace(all_vertices=o), {kind: kinds[kind]})[kind]
+            return v - zero[kind]
+        cartoon_slider.add_driven_keys(pobj, part.vertices, keys, slider, offset)
+    image1 = bd.node_tree(obj.data.materials[0]).nodes[bd.TEXTURE_NODE].image
+    image0 = bd.image_from_array(bl.texture_image_name(name) + " 0", texture0_head)
+    cartoon_slider.set_mix_material(obj, name, image0, image1, key_id=slider)
+    obj["facesketch_slider_of"] = cartoon_obj.name
+    _show_cartoon_head(obj, cartoon_obj)
     return obj
 
 
@@ -420,7 +506,31 @@ def live_update(rec, face_obj, vertices_mm):
     """Move the head and its parts onto a re-solved face (HeadModel.solve, matrix products);
     the keys keep their deltas (basis + delta). Returns the time taken in ms, or None when
     there is no head."""
-    obj = bpy.data.objects.get(bh.HEAD_OBJECT)
+    return _follow(rec, face_obj, vertices_mm, bh.HEAD_OBJECT, bh.PART_OBJECTS, _KEYS,
+                   _PART_KEYS, _PARTS, LAST)
+
+
+def follow_cartoon_head(rec, cartoon_obj, vertices_mm):
+    """Move FaceSketch Cartoon Head and its parts onto the cartoon's re-solved face
+    (``vertices_mm``, the cartoon surface in mm), as live_update moves the head: the cartoon
+    re-solve of Cartoon follows (faces.cartoon_surface) calls it. The keys keep their deltas.
+    Returns the time taken in ms, or None when there is no (visible) cartoon head."""
+    from . import cartoon_slider
+
+    if cartoon_slider.has_keys(bpy.data.objects.get(bh.CARTOON_HEAD_OBJECT)):
+        return None  # a slider head (As slider) is rebuilt by Make Cartoon, not followed
+    return _follow(rec, cartoon_obj, vertices_mm, bh.CARTOON_HEAD_OBJECT,
+                   bh.CARTOON_PART_OBJECTS, _CARTOON_KEYS, _CARTOON_PART_KEYS, _CARTOON_PARTS,
+                   None, every_key=True)
+
+
+def _follow(rec, face_obj, vertices_mm, head_name, part_names, keys, part_keys, sources,
+            last, every_key=False):
+    """live_update for the head ``head_name`` (its parts ``part_names``, caches ``keys``,
+    ``part_keys``, ``sources``; ``last``: the dict the step timings go to, or None).
+    ``every_key``: all the expression keys follow (basis + their delta), not only those in use
+    (the cartoon head has no drag-end refresh_keys)."""
+    obj = bpy.data.objects.get(head_name)
     if obj is None or obj.type != 'MESH' or obj.get(HIDDEN_FOR_FACE):
         return None
     t0 = time.perf_counter()
@@ -432,31 +542,34 @@ def live_update(rec, face_obj, vertices_mm):
     if len(co) != 3 * len(obj.data.vertices):
         return None
     t1 = time.perf_counter()
-    used = follow_keys(obj, co)
+    nkeys = len(obj.data.shape_keys.key_blocks) - 1 if obj.data.shape_keys is not None else 0
+    used = follow_keys(obj, co, np.arange(nkeys) if every_key else None, keys)
     obj.data.update_tag()  # the depsgraph re-evaluates it (mesh.update() costs ~0.3 ms more)
     obj.matrix_world = face_obj.matrix_world.copy()
     t2 = time.perf_counter()
     objects = bpy.data.objects
-    children, sources = {}, {}
-    for name in bh.PART_OBJECTS.values():  # by name: Object.children scans every object
+    children, proxies = {}, {}
+    for name in part_names.values():  # by name: Object.children scans every object
         child = objects.get(name)
         if child is None or child.type != 'MESH' or child.parent != obj:
             continue
-        src = _PARTS.get(name)
+        src = sources.get(name)
         if src is None:
             if "fs_proxy" not in child:
                 continue
-            src = _PARTS[name] = (child.get("fs_part", ""), child["fs_proxy"], child["fs_texture"])
-        children[name], sources[name] = child, src[1]
-    if sources:  # all the parts' proxy rules in one batched product
-        for name, v in hm.parts_vertices(head, sources).items():
+            src = sources[name] = (child.get("fs_part", ""), child["fs_proxy"],
+                                   child["fs_texture"])
+        children[name], proxies[name] = child, src[1]
+    if proxies:  # all the parts' proxy rules in one batched product
+        for name, v in hm.parts_vertices(head, proxies).items():
             child = children[name]
             pco = bh.blender_co(v)
             if len(pco) == 3 * len(child.data.vertices):
-                follow_keys(child, pco, used, _PART_KEYS.setdefault(name, {}))
+                follow_keys(child, pco, used, part_keys.setdefault(name, {}))
                 child.data.update_tag()
     t3 = time.perf_counter()
-    LAST.update(solve=(t1 - t0) * 1e3, keys=(t2 - t1) * 1e3, parts=(t3 - t2) * 1e3)
+    if last is not None:
+        last.update(solve=(t1 - t0) * 1e3, keys=(t2 - t1) * 1e3, parts=(t3 - t2) * 1e3)
     return (t3 - t0) * 1000.0
 
 

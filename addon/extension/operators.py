@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, IntProperty, StringProperty
 
-from . import export, faces, head_objects
+from . import export, faces, head_objects, uncertainty_attr
 from . import blender_data as bd
 from . import scene as sc
 from .errors import FaceSketchError
@@ -185,7 +185,7 @@ class FACESKETCH_OT_load_landmarks(_FileOp, bpy.types.Operator):
         px = np.array(lf.points)
         if not lf.observed.all():
             # Unplaced landmarks: the mean face fitted to the placed ones.
-            with Progress(context, "loading the model") as progress:
+            with Progress(context, "loading the model", lazy=True) as progress:
                 rec = sc.reconstructor(context, progress)
             mean = rec.landmark_prior_mean(sc.settings_of(scene)).reshape(NUM_LANDMARKS, 3)
             init = bl.initial_landmarks_px(mean, plane.width, plane.height)
@@ -338,7 +338,7 @@ class FACESKETCH_OT_load_model(_Base, bpy.types.Operator):
     bl_options = {'REGISTER'}
 
     def run(self, context):
-        with Progress(context, "loading the model") as progress:
+        with Progress(context, "loading the model", lazy=True) as progress:
             rec = sc.reconstructor(context, progress)
         self.report({'INFO'}, f"model loaded from {rec.model_file} ({rec.load_ms:.0f} ms)")
 
@@ -371,6 +371,9 @@ class FACESKETCH_OT_reconstruct(_Base, bpy.types.Operator):
             if want_head:
                 head_objects.head_core(rec)  # a bundle without head assets: ERROR, unchanged
             obj, solve = faces.solve_face(context, rec, with_texture=True, progress=progress)
+            unc_warning = uncertainty_attr.take_warning()
+            if unc_warning:
+                self.report({'WARNING'}, unc_warning)
             head, hidden = None, []
             if want_head:
                 progress(0.95, "building the head")
@@ -401,7 +404,7 @@ class FACESKETCH_OT_new_cs_face(_Base, bpy.types.Operator):
     bl_label = "New CS-Face"
 
     def run(self, context):
-        with Progress(context, "loading the model") as progress:
+        with Progress(context, "loading the model", lazy=True) as progress:
             rec = sc.reconstructor(context, progress)
         from facesketch.core import images
 
@@ -420,12 +423,15 @@ class FACESKETCH_OT_import_cs_face(_FileOp, bpy.types.Operator):
         from facesketch.core import cartoon
 
         path = Path(bpy.path.abspath(self.filepath))
-        with Progress(context, "loading the model") as progress:
+        with Progress(context, "loading the model", lazy=True) as progress:
             rec = sc.reconstructor(context, progress)
         cs = cartoon.load_cs_face(path, rec.triangles, rec.fs)  # ValueError naming the problem
+        replaced = faces.imported_cs_face(path) is not None
         name = f"CS-Face {path.parent.name}" if path.stem == "face" else f"CS-Face {path.stem}"
-        obj = faces.add_cs_face_object(context, name, cs.vertices, rec, cs.texture)
-        self.report({'INFO'}, f"{obj.name} imported from {path}")
+        obj = faces.add_cs_face_object(context, name, cs.vertices, rec, cs.texture,
+                                       source=path)
+        self.report({'INFO'}, f"{obj.name} imported from {path}" + (
+            " (replacing the one imported from it before)" if replaced else ""))
 
 
 class FACESKETCH_OT_import_bundled_cs_face(_Base, bpy.types.Operator):
@@ -476,27 +482,23 @@ class FACESKETCH_OT_make_cartoon(_Base, bpy.types.Operator):
             rec = sc.reconstructor(context, progress)
             obj = faces.build_cartoon(context, rec, progress)
         # the object just built is what the user sees (and Export writes): a stale cartoon
-        # head of an earlier Output: Head build must not stay in front of it
-        cartoon_head = s.output == 'HEAD' and not s.cartoon_as_shape_key
-        if not cartoon_head:
+        # head of an earlier Output: Head build must not stay in front of it. With Output:
+        # Head, build_cartoon made FaceSketch Cartoon Head (As slider: the human head with the
+        # slider's keys, driven by the cartoon's Cartoon key) and hid the cartoon under it.
+        if s.output != 'HEAD':
             head_objects.show_object(obj)
             stale = head_objects.head_objects(scene, cartoon=True)
-            if s.output == 'HEAD' and stale:  # As slider: no cartoon head, export the slider
-                head_objects.remove_heads(stale)
-                self.report({'WARNING'}, f"the cartoon head is not built in slider mode (As "
-                                         f"slider): removed the old {bh.CARTOON_HEAD_OBJECT} "
-                                         f"and its parts; {obj.name} is the slider cartoon")
-            elif s.output == 'HEAD':
-                self.report({'WARNING'}, "the cartoon head is not built in slider mode (As "
-                                         f"slider): {obj.name} is the slider cartoon")
-            elif stale:
+            if stale:
                 head_objects.hide_heads(stale)
         if s.cartoon_use_styles:
             what = ", ".join(f"{st.name} {st.weight:.2f}" for st in s.cartoon_styles
                              if st.weight > 0)
         else:
             what = f"weight {s.cartoon_weight:.2f}"
-        slider = "; slider: its Cartoon shape key" if s.cartoon_as_shape_key else ""
+        slider = ""
+        if s.cartoon_as_shape_key:
+            slider = f"; slider: {obj.name}'s Cartoon shape key" + (
+                f", which drives {bh.CARTOON_HEAD_OBJECT}" if s.output == 'HEAD' else "")
         self.report({'INFO'}, f"{obj.name} built ({bl.cli_word(s.cartoon_mode)}, {what}{slider})")
 
 

@@ -60,6 +60,24 @@ def _live_update_changed(self, context):
         handlers.live_request(context.scene)
 
 
+def _enum(option, name, description, extra=(), default=None, **kw):
+    """An EnumProperty of a registry option (facesketch.core.options): its choices (``extra``
+    first) and its add-on default (or ``default``, an identifier)."""
+    return EnumProperty(name=name, items=option.enum_items(extra),
+                        default=option.enum_default() if default is None else default,
+                        description=description, **kw)
+
+
+def _number(option, name, description, **kw):
+    """An IntProperty (when the option's limits and default are all ints) or a FloatProperty
+    of a numeric registry option: its limits and default (``default`` in ``kw`` overrides it)."""
+    lo, hi = option.limits
+    ints = all(isinstance(x, int) and not isinstance(x, bool) for x in (lo, hi, option.default))
+    prop = IntProperty if ints else FloatProperty
+    kw.setdefault("default", option.default)
+    return prop(name=name, min=lo, max=hi, description=description, **kw)
+
+
 def _swatch_color(self):
     return tuple(self.stored)
 
@@ -77,34 +95,25 @@ class FaceSketchCartoonStyle(bpy.types.PropertyGroup):
     """One style of the library (a bundled or a designer's CS-face) and its blend weight."""
     # name: the label shown (PropertyGroup's own name property)
     path: StringProperty(name="CS-face", subtype='FILE_PATH', options={'HIDDEN'})
-    weight: FloatProperty(name="Weight", min=0.0, max=1.0, default=0.0, subtype='FACTOR',
-                          description="How much of this style Make Cartoon blends in (the "
-                                      "weights of all styles sum to at most 1)")
+    weight: _number(options.CARTOON_WEIGHT, "Weight", "How much of this style Make Cartoon "
+                    "blends in (the weights of all styles sum to at most 1)", default=0.0,
+                    subtype='FACTOR')
 
 
 class FaceSketchSettings(bpy.types.PropertyGroup):
-    gender: EnumProperty(name="Gender", items=options.GENDER.enum_items(),
-                         default=options.GENDER.enum_default(),
-                         description="The model's faces to use: female or male "
-                                     "(gender of the sketched person)")
-    ethnicity: EnumProperty(name="Ethnicity", items=options.ETHNICITY.enum_items(),
-                            default=options.ETHNICITY.enum_default(),
-                            description="The model's faces to use: the ethnic group whose "
-                                        "faces shape the reconstruction")
-    skin_tone: IntProperty(name="Skin tone", min=options.SKIN_TONE.limits[0],
-                           max=options.SKIN_TONE.limits[1], default=options.SKIN_TONE.default,
-                           description=f"Base skin colour, one of the model's "
-                                       f"{options.SKIN_TONES} tones (0 light .. "
-                                       f"{options.SKIN_TONES - 1} dark)")
-    method: EnumProperty(name="Method", items=options.METHOD.enum_items(),
-                         default=options.METHOD.enum_default(),
-                         description="Surface method: how the 3D face is fitted to the "
-                                     "landmarks")
-    projection: EnumProperty(name="Projection",
-                             items=options.PROJECTION.enum_items((options.PROJECTION_FROM_FILE,)),
-                             default=options.PROJECTION_FROM_FILE.enum_id,
-                             description="Camera model of the sketch: how the drawing "
-                                         "projects the 3D face")
+    gender: _enum(options.GENDER, "Gender", "The model's faces to use: female or male "
+                                            "(gender of the sketched person)")
+    ethnicity: _enum(options.ETHNICITY, "Ethnicity", "The model's faces to use: the ethnic "
+                                                     "group whose faces shape the reconstruction")
+    skin_tone: _number(options.SKIN_TONE, "Skin tone",
+                       f"Base skin colour, one of the model's {options.SKIN_TONES} tones "
+                       f"(0 light .. {options.SKIN_TONES - 1} dark)")
+    method: _enum(options.METHOD, "Method",
+                  "Surface method: how the 3D face is fitted to the landmarks")
+    projection: _enum(options.PROJECTION, "Projection",
+                      "Camera model of the sketch: how the drawing projects the 3D face",
+                      extra=(options.PROJECTION_FROM_FILE,),
+                      default=options.PROJECTION_FROM_FILE.enum_id)
     known_ipd_mm: FloatProperty(
         name="Known size (IPD)", default=0.0, min=0.0, max=options.IPD_MM.limits[1],
         description=f"The face's interpupillary distance in mm if you know it "
@@ -134,37 +143,25 @@ class FaceSketchSettings(bpy.types.PropertyGroup):
     sketch_opacity: FloatProperty(name="Sketch opacity", default=1.0, min=0.0, max=1.0,
                                   update=_overlay_changed, subtype='FACTOR',
                                   description="How opaque the sketch image is drawn")
-    output: EnumProperty(
-        name="Output", default=options.OUTPUT.enum_default(), items=options.OUTPUT.enum_items(),
-        description="What Reconstruct builds: the face, or a whole head with expressions")
-    iris: EnumProperty(name="Iris", items=options.IRIS.enum_items(),
-                       default=options.IRIS.enum_default(),
-                       description="The colour of the head's eyes")
-    eyebrows: EnumProperty(name="Eyebrows", items=options.EYEBROWS.enum_items(),
-                           default=options.EYEBROWS.enum_default(),
-                           description="The head's eyebrow style (MakeHuman 001, 006 or 010), "
-                                       "coloured from the skin tone")
+    output: _enum(options.OUTPUT, "Output",
+                  "What Reconstruct builds: the face, or a whole head with expressions")
+    iris: _enum(options.IRIS, "Iris", "The colour of the head's eyes")
+    eyebrows: _enum(options.EYEBROWS, "Eyebrows", "The head's eyebrow style (MakeHuman 001, 006 "
+                                                  "or 010), coloured from the skin tone")
     cartoon_object: PointerProperty(name="Cartoon face", type=bpy.types.Object,
                                     poll=_is_cartoon_face,
                                     description="The cartoon face to use: a mesh made from "
                                                 "FaceSketch's face (Import or New), with a "
                                                 "texture")
-    cartoon_mode: EnumProperty(name="Mode", items=options.CARTOON_MODE.enum_items(),
-                               default=options.CARTOON_MODE.enum_default(),
-                               description="Cartoon surface: how the cartoon face is made "
-                                           "from the human face and the cartoon face(s)")
-    cartoon_weight: FloatProperty(name="Weight", min=options.CARTOON_WEIGHT.limits[0],
-                                  max=options.CARTOON_WEIGHT.limits[1],
-                                  default=options.CARTOON_WEIGHT.default,
-                                  description="The cartoon's share: 0 = the human "
-                                              "face's shape with the cartoon face's colour "
-                                              "(its texture stays the base) .. 1 = the "
-                                              "cartoon face")
-    cartoon_color: EnumProperty(name="Colour", items=options.CARTOON_COLOR.enum_items(),
-                                default=options.CARTOON_COLOR.enum_default(),
-                                description="Cartoon texture colour space: in which colours "
-                                            "the sketched face's detail is carried onto the "
-                                            "cartoon face's texture")
+    cartoon_mode: _enum(options.CARTOON_MODE, "Mode", "Cartoon surface: how the cartoon face is "
+                                                      "made from the human face and the "
+                                                      "cartoon face(s)")
+    cartoon_weight: _number(options.CARTOON_WEIGHT, "Weight",
+                            "The cartoon's share: 0 = the human face's shape with the cartoon "
+                            "face's colour (its texture stays the base) .. 1 = the cartoon face")
+    cartoon_color: _enum(options.CARTOON_COLOR, "Colour",
+                         "Cartoon texture colour space: in which colours the sketched face's "
+                         "detail is carried onto the cartoon face's texture")
     bundled_cs_face: EnumProperty(name="Bundled cartoon face", items=_bundled_items,
                                   description="A cartoon face that comes with FaceSketch, or "
                                               "one from your folders (Preferences)")

@@ -46,8 +46,16 @@ def fill_swatches(scene, rec) -> None:
 def settings_of(scene):
     from facesketch.core.reconstruct import Settings
 
+    from facesketch.core import known_size, options
+
     s = scene.facesketch
     proj = bl.cli_word(s.projection)
+    if s.known_ipd_mm > 0:  # named as the panel names it, not as a landmark problem
+        try:
+            known_size.check_size(options.IPD_MM, float(s.known_ipd_mm),
+                                  "Known size (IPD): interpupillary distance")
+        except ValueError as exc:
+            raise FaceSketchError(f"{exc} (0 = not known)") from None
     return Settings(gender=bl.cli_word(s.gender), ethnicity=bl.cli_word(s.ethnicity),
                     skin_tone=int(s.skin_tone), method=bl.cli_word(s.method),
                     projection=None if proj == "file" else proj,
@@ -296,7 +304,11 @@ def scene_landmarks(scene):
     """(sketch, plane, empties, local positions, placed flags), read from the scene once."""
     sketch = sketch_object(scene)
     empties = landmark_empties(scene)
-    return sketch, sketch_plane(sketch), empties, empties_local(empties), placed_flags(empties)
+    local = empties_local(empties)
+    tracker = _session.get().tracker
+    if tracker.last is None:  # e.g. enabled after the .blend was opened: the mirror and live
+        tracker.remember(local)  # update compare the next edit with these positions
+    return sketch, sketch_plane(sketch), empties, local, placed_flags(empties)
 
 
 def scene_landmark_file(scene, where="<scene landmarks>", landmarks=None):
@@ -314,7 +326,7 @@ def place_mean_landmarks(context, scene, sketch):
     """The 83 landmark empties (made if needed) at the group's mean face, fitted to the image;
     clears what belonged to previous landmarks (camera, file, confidence)."""
     plane = sketch_plane(sketch)
-    with Progress(context, "loading the model") as progress:
+    with Progress(context, "loading the model", lazy=True) as progress:
         rec = reconstructor(context, progress)
     mean = rec.landmark_prior_mean(settings_of(scene)).reshape(NUM_LANDMARKS, 3)
     px = bl.initial_landmarks_px(mean, plane.width, plane.height)

@@ -2,14 +2,15 @@
 
 When the landmarks have been still for a moment (handlers.live_step), ``start`` runs the region
 search on the main thread (~1 ms) and, when it picks other training faces than the face's
-current texture has, synthesises the new texture in a background thread
-(``session.TextureJob``: numpy and the native Poisson solver, which releases the GIL; no bpy in
-the thread). Until it is done the face keeps its current texture: it is in the same UV layout,
-so it is the preview. With *Cartoon follows* the cartoon's surface is re-solved on the main
-thread at once (~30 ms) and its texture joins the job. With a head (Output: Head) its texture
+current texture has, synthesises the new texture in a background thread (``session.TextureJob``
+running the pipeline's texture stage, ``pipeline.texture``: numpy and the native Poisson solver,
+which releases the GIL; no bpy in the thread). Until it is done the face keeps its current
+texture: it is in the same UV layout, so it is the preview. With *Cartoon follows* the cartoon's
+surface is re-solved on the main thread at once (the pipeline's geometry stage given the face's
+last solve: ~30 ms) and its texture joins the job. With a head (Output: Head) its texture
 follows the new face texture in the same job (``head.head_texturer(rec, size).make``, as
-``head.make_head`` does; the eyebrows' tint follows its skin colour). ``poll`` (each timer
-tick) shows progress once the job runs longer than FEEDBACK_AFTER, then puts the result into the
+``head.make_head`` does; the eyebrows' tint follows its skin colour). ``poll`` (each timer tick)
+shows progress once the job runs longer than FEEDBACK_AFTER, then puts the result into the
 images, one step per tick: the pixels (~5 ms per image at 1024²), then each image's packed copy
 in the .blend, a PNG the thread encoded (Image.pack(data=...): a copy; Image.pack() would encode
 it on the main thread, ~65 ms at 1024²).
@@ -73,62 +74,70 @@ def cartoon_follows(scene) -> bool:
 def start(ctx, scene, force=False):
     """Begin the texture rebuild for the face's last solve. Returns the job, or None when there
     is nothing to rebuild (the search picks the same faces and no cartoon follows). ``force``
-    rebuilds the human texture even then. With ASYNC off the job is finished and applied."""
+    rebuilds the human texture even then. With ASYNC off the job is finished and applied.
+    The thread runs the pipeline's texture stage (pipeline.texture) on the last solve's
+    geometry with the scene's settings now."""
+    from dataclasses import replace
+
+    from facesketch.core import pipeline
+
     sess = _session.get()
     faces.discard_texture_job()
     rec = sess.loaded(preferences.model_dir(ctx))
-    if rec is None or sess.last_solve is None or bpy.data.objects.get(bl.FACE_OBJECT) is None:
+    last = sess.last_solve
+    if rec is None or last is None or bpy.data.objects.get(bl.FACE_OBJECT) is None:
         return None
-    st = sc.settings_of(scene)
-    synth = rec.texture_synthesizer(preferences.texture_size(ctx))
-    lm3 = sess.last_solve.landmarks3d.copy()
-    gender, ethnicity, tone = st.gender, st.ethnicity, st.skin_tone
-    key = _session.texture_key(synth.size, synth.search(lm3, gender, ethnicity, tone), tone)
+    size = preferences.texture_size(ctx)
+    request = replace(last.request, settings=sc.settings_of(scene), texture_size=size,
+                      cartoon=None)
+    geom = replace(last, landmarks3d=last.landmarks3d.copy())  # the thread's own copy
+    human, key = faces.texture_reuse(rec, request, geom)
     image = bpy.data.images.get(FACE_IMAGE)
-    need_human = force or key != sess.face_texture_key or sess.face_texture is None or \
-        image is None or tuple(image.size) != (synth.size, synth.size)
+    need_human = force or human is None or image is None or tuple(image.size) != (size, size)
     cartoon = None
     if cartoon_follows(scene):
-        s = scene.facesketch
         # the surface follows now, from the face's solve of the same landmarks
         try:
-            _obj, cs, _human = faces.cartoon_surface(ctx, rec, sess.last_solve)
-            cartoon = (cs.texture, float(s.cartoon_weight), bl.cli_word(s.cartoon_color))
+            _obj, _cs, toon = faces.cartoon_surface(ctx, rec, last)
+            cartoon = toon.request.cartoon
         except Exception as exc:  # noqa: BLE001 - the face's own texture is still rebuilt
             print(f"FaceSketch: the cartoon cannot follow the face: {exc}")
     if not need_human and cartoon is None:
         return None
-    head = head_texturer(rec, synth.size) if need_human else None
-    human_now = sess.face_texture
+    request = replace(request, cartoon=cartoon)
+    if need_human:
+        human = None  # synthesised in the thread (else: the face's current texture)
+    head = head_texturer(rec, size) if need_human else None
     native = _native.load()
+    steps = {"skin texture": 0.0, "cartoon texture": 0.25 if need_human else 0.0}
 
     def work(job):  # the background thread: numpy and the native core only
+        def stage(name):
+            job.stage, job.fraction = name, steps[name]
+
+        tex = pipeline.texture(rec, request, geom, human=human, progress=stage)
+        job.fraction = 0.6 if cartoon is None else 0.7
         out = {}
-        human = human_now
         if need_human:
-            job.stage = "skin texture"
-            human, report = synth.synthesize(lm3, gender, ethnicity, tone)
-            job.fraction = 0.25 if cartoon else 0.6
-            out[FACE_IMAGE] = (human, bl.image_to_blender_pixels(human),
-                               _png.encode_png(human, level=1, native=native),
-                               _session.texture_key(synth.size, report["regions"],
-                                                    report["skin_tone"]))
-            job.fraction = 0.35 if cartoon else (0.7 if head else 0.95)
+            job.stage = "encoding the skin texture"
+            out[FACE_IMAGE] = (tex.human, bl.image_to_blender_pixels(tex.human),
+                               _png.encode_png(tex.human, level=1, native=native),
+                               _session.texture_key(size, tex.report["regions"],
+                                                    tex.report["skin_tone"]))
+            job.fraction = 0.75 if cartoon is not None else (0.7 if head else 0.95)
             if head is not None:
                 job.stage = "head texture"
                 head_mod, tx = head
                 subject = bh.texture_subject(out[FACE_IMAGE][3])
-                htex, tinfo = tx.make(human, int(subject or 0), None)
+                htex, tinfo = tx.make(tex.human, int(subject or 0), None)
                 out[HEAD_IMAGE] = (htex, bl.image_to_blender_pixels(htex),
                                    _png.encode_png(htex, level=1, native=native),
                                    head_mod.brow_tint(tinfo["skin_rgb"]))
-                job.fraction = 0.45 if cartoon else 0.95
+                job.fraction = 0.85 if cartoon is not None else 0.95
         if cartoon is not None:
-            job.stage = "cartoon texture"
-            tex = synth.cartoon_texture(human, *cartoon)
-            job.fraction = 0.85
-            out[CARTOON_IMAGE] = (tex, bl.image_to_blender_pixels(tex),
-                                  _png.encode_png(tex, level=1, native=native), None)
+            job.stage = "encoding the cartoon texture"
+            out[CARTOON_IMAGE] = (tex.cartoon, bl.image_to_blender_pixels(tex.cartoon),
+                                  _png.encode_png(tex.cartoon, level=1, native=native), None)
             job.fraction = 0.95
         job.stage = "applying"
         return out

@@ -155,7 +155,8 @@ class FaceSketch:
     def reconstruct_batch(self, inputs, out_dir: os.PathLike | str, *, jobs: int = 1,
                           progress: bool = False, gender: str = "female",
                           ethnicity: str = "european", skin_tone: int = 0, method: str = "meshik",
-                          projection: str | None = None, texture_size: int | None = 1024) -> dict:
+                          projection: str | None = None, texture_size: int | None = 1024,
+                          uncertainty: bool = False) -> dict:
         """Reconstruct many landmark files (a folder of ``*.json``, a list file, or a list of
         paths) into ``out_dir/<name>/`` with ``jobs`` processes, skipping finished outputs and
         never leaving half-written ones; returns the batch report (``batch_report.json``)."""
@@ -166,5 +167,6 @@ class FaceSketch:
         settings = _reconstruct.Settings(gender=gender, ethnicity=ethnicity, skin_tone=skin_tone,
                                          method=method, projection=projection)
         settings.validate()
-        return _batch.run(self._rec, _batch.Job(settings, texture_size), paths, out_dir,
+        return _batch.run(self._rec, _batch.Job(settings, texture_size, uncertainty=uncertainty),
+                          paths, out_dir,
                           jobs=jobs, progress=progress)

@@ -52,6 +52,62 @@ def model_dir(native):
     return d
 
 
+@pytest.fixture(scope="module")
+def rec(model_dir):
+    """A Reconstructor of the built model, one per test module (a module may register options
+    or cache state on it)."""
+    from facesketch.core import reconstruct
+
+    return reconstruct.Reconstructor(model_dir)
+
+
+@pytest.fixture(scope="module")
+def lm3(rec):
+    """The 3D landmarks of the example sketch (data/example/sketch_landmarks.json), default
+    settings (#83 by 3 mm)."""
+    from facesketch.core import landmark_file, reconstruct
+
+    return rec.reconstruct(landmark_file.read(REPO / "data" / "example" / "sketch_landmarks.json"),
+                           reconstruct.Settings()).landmarks3d
+
+
+@pytest.fixture(scope="module")
+def detector(model_dir):
+    """The landmark detector of the built model (core.detect.Detector)."""
+    from facesketch.core import detect
+
+    try:
+        return detect.Detector(model_dir)
+    except detect.DetectorMissing as exc:
+        _require(str(exc))
+
+
+@pytest.fixture(scope="module")
+def hm(rec):
+    """The head model of the built model (core.head.HeadModel)."""
+    from facesketch.core import head
+
+    return head.head_model(rec)
+
+
+@pytest.fixture(scope="module")
+def heldout_recon(rec, model_dir):
+    """The 30 held-out faces reconstructed (MeshIK) from their true 3D landmarks (#V by 3 mm
+    each)."""
+    import json
+
+    import numpy as np
+
+    from facesketch.core import reconstruct as rc
+
+    held = np.load(model_dir / "dataset" / "heldout_vertices.npy")
+    subs = [s for s in json.loads((model_dir / "dataset" / "subjects.json").read_text())
+            ["subjects"] if s["split"] == "heldout"]
+    return [rec.surface(np.ascontiguousarray(v[rec.landmark_vertices]), "meshik",
+                        rc.Settings(gender=s["gender"], ethnicity=s["ethnicity"]))[0]
+            for v, s in zip(held, subs)]
+
+
 @pytest.fixture(scope="session")
 def model(native, model_dir):
     return native.load_statistical_model(str(model_dir / "model.fsm"))

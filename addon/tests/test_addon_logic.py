@@ -277,9 +277,10 @@ def test_session_caches_the_model(model_dir):
     assert [n for n, _ in s.bundled_cs_faces()] == ["anime", "caricature", "chibi", "elf", "goblin",
                                                     "toon"]
     lf = lfm.read(REPO / "data" / "example" / "sketch_landmarks.json")
+    from facesketch.core import pipeline
     from facesketch.core.reconstruct import Settings
 
-    out = s.solve(rec, lf, Settings())
+    out = s.solve(rec, pipeline.Request(lf, Settings()))
     assert out.vertices.shape == (2041, 3) and s.last_solve is out
     with pytest.raises(ValueError, match="not found"):
         s.reconstructor(model_dir / "missing")

@@ -123,3 +123,29 @@ def test_api_batch(inputs, tmp_path, model_dir):
     assert rep["done"] == 2 and (tmp_path / "o" / "face_1" / "face.obj").is_file()
     again = fs.reconstruct_batch(paths, tmp_path / "o", texture_size=None, method="rbf")
     assert again["skipped"] == 2
+
+
+def test_uncertainty_is_opt_in_for_a_batch_and_opt_out_for_one_face(inputs, tmp_path, model_dir):
+    """A batch writes uncertainty.npz only with --uncertainty (throughput); a single reconstruct
+    writes it unless --no-uncertainty; with it, the batch's file equals the single run's."""
+    import facesketch.api as fsk
+
+    paths = [inputs / "face_0.json"]
+    fs = fsk.FaceSketch(model_dir)
+    fs.reconstruct_batch(paths, tmp_path / "plain", texture_size=None)
+    assert (tmp_path / "plain" / "face_0" / "face.obj").is_file()
+    assert not (tmp_path / "plain" / "face_0" / "uncertainty.npz").exists()
+    r = run("reconstruct-batch", inputs, "--out", tmp_path / "unc", "--no-texture", "--quiet",
+            "--uncertainty")
+    assert r.returncode == 2, r.stderr  # broken.json
+    single = tmp_path / "single"
+    assert run("reconstruct", inputs / "face_0.json", "--out", single, "--no-texture").returncode == 0
+    a = np.load(tmp_path / "unc" / "face_0" / "uncertainty.npz")
+    b = np.load(single / "uncertainty.npz")
+    assert np.array_equal(a["uncertainty_mm"], b["uncertainty_mm"])
+    assert float(a["uncertainty_mm"].mean()) > 0.1
+    none = tmp_path / "none"
+    r = run("reconstruct", inputs / "face_0.json", "--out", none, "--no-texture", "--no-uncertainty")
+    assert r.returncode == 0, r.stderr
+    assert (none / "face.obj").is_file() and not (none / "uncertainty.npz").exists()
+    assert "uncertainty" not in json.loads((none / "report.json").read_text())

@@ -14,10 +14,17 @@ def test_configs():
 
     paper = dataset.config("paper")
     assert paper == dataset.BuildSettings() and paper.train_count == 100
-    assert paper.texture_count == 0 and paper.asym_amplitude == 0
+    assert paper.texture_count == 0 and paper.generator.asym_amplitude == 0
     assert dataset.DEFAULT_CONFIG == "paper"
     d = dataset.config("wide")
-    assert d.train_count > paper.train_count and d.modifier_fraction == 1.0
+    assert d.train_count > paper.train_count and d.generator.modifier_fraction == 1.0
+    # one generator for the wide training population and the second held-out set
+    from facesketch.building import generator, wide_heldout
+
+    assert d.generator == wide_heldout.WideSettings().generator == generator.WIDE
+    assert dataset.HELDOUT_GENERATOR == paper.generator == generator.PAPER
+    assert list(paper.as_dict()) == list(dataset.STORED_KEYS)      # the stored layout
+    assert paper.as_dict()["identity_sd"] == 0.8 and "generator" not in paper.as_dict()
     d.train_count = 3                                  # a copy: the registry is unchanged
     assert dataset.CONFIGS["wide"].train_count != 3
     with pytest.raises(ValueError, match="'nope'.*wide, paper"):

@@ -12,20 +12,6 @@ EXAMPLE = REPO / "data" / "example" / "sketch_landmarks.json"
 SWEEP = np.linspace(0.0, 1.0, 101)
 
 
-@pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct
-
-    return reconstruct.Reconstructor(model_dir)
-
-
-@pytest.fixture(scope="module")
-def lm3(rec):
-    from facesketch.core import landmark_file, reconstruct
-
-    return rec.reconstruct(landmark_file.read(EXAMPLE), reconstruct.Settings()).landmarks3d
-
-
 def _names():
     return sorted(p.parent.name for p in CARTOON.glob("*/face.obj"))
 

@@ -13,25 +13,11 @@ EXAMPLE = REPO / "data" / "example" / "sketch_landmarks.json"
 
 
 @pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct
-
-    return reconstruct.Reconstructor(model_dir)
-
-
-@pytest.fixture(scope="module")
 def faces(rec):
     from facesketch.core import cartoon
 
     return {n: cartoon.load_cs_face(CARTOON / n / "face.obj", rec.triangles, rec.fs)
             for n in ("toon", "goblin")}
-
-
-@pytest.fixture(scope="module")
-def lm3(rec):
-    from facesketch.core import landmark_file, reconstruct
-
-    return rec.reconstruct(landmark_file.read(EXAMPLE), reconstruct.Settings()).landmarks3d
 
 
 def _settings():

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO, _require
+from conftest import REPO
 
 TOOL = REPO / "tools" / "facesketch"
 EXAMPLE = REPO / "data" / "example"
@@ -29,16 +29,6 @@ def error_iod(found, truth) -> float:
     from facesketch.core.detect import interocular
 
     return float(np.linalg.norm(np.asarray(found) - truth, axis=1).mean() / interocular(truth))
-
-
-@pytest.fixture(scope="module")
-def detector(model_dir):
-    from facesketch.core import detect
-
-    try:
-        return detect.Detector(model_dir)
-    except detect.DetectorMissing as exc:
-        _require(str(exc))
 
 
 def fixture_pairs():

@@ -17,40 +17,12 @@ EXAMPLE = REPO / "data" / "example" / "sketch_landmarks.json"
 
 
 @pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct as rc
-
-    return rc.Reconstructor(model_dir)
-
-
-@pytest.fixture(scope="module")
 def head_out(rec):
     from facesketch.core import landmark_file, pipeline
 
     req = pipeline.Request(landmark_file.read(EXAMPLE), texture_size=256, output="head",
                            iris="green", eyebrows="006")
     return pipeline.run(rec, req)
-
-
-@pytest.fixture(scope="module")
-def hm(rec):
-    from facesketch.core import head
-
-    return head.head_model(rec)
-
-
-def _heldout_recon(rec, model_dir):
-    """The 30 held-out faces reconstructed (MeshIK) from their true 3D landmarks."""
-    from facesketch.core import reconstruct as rc
-
-    held = np.load(model_dir / "dataset" / "heldout_vertices.npy")
-    subs = [s for s in json.loads((model_dir / "dataset" / "subjects.json").read_text())
-            ["subjects"] if s["split"] == "heldout"]
-    out = []
-    for v, s in zip(held, subs):
-        st = rc.Settings(gender=s["gender"], ethnicity=s["ethnicity"])
-        out.append(rec.surface(np.ascontiguousarray(v[rec.landmark_vertices]), "meshik", st)[0])
-    return out
 
 
 # ---------------------------------------------------------------- triangle-triangle test
@@ -160,11 +132,6 @@ def test_neutral_face_gives_the_neutral_head(hm, rec):
     assert len(self_intersections(h.vertices, hm.a["triangles"])) == 0
     p = self_intersections(hm.solve(rec.mean).vertices, hm.a["triangles"])  # the mean face
     assert not _outer_triangles(hm)[p].any()
-
-
-@pytest.fixture(scope="module")
-def heldout_recon(rec, model_dir):
-    return _heldout_recon(rec, model_dir)
 
 
 def test_no_self_intersection_outside_the_face(hm, heldout_recon):
@@ -572,7 +539,7 @@ def test_version1_bundle_makes_faces_and_refuses_heads(model_dir, tmp_path, rec)
     ob = bundle.ModelBundle.open(b)
     with pytest.raises(bundle.BundleError, match="no head assets"):
         ob.head_files()
-    doc["version"] = 3
+    doc["version"] = 4  # a future version (3 adds size_calibration: test_size_prior.py)
     (b / "bundle.json").write_text(json.dumps(doc))
-    with pytest.raises(bundle.BundleError, match="version 3"):
+    with pytest.raises(bundle.BundleError, match="version 4"):
         bundle.ModelBundle.open(b)

@@ -11,13 +11,6 @@ from conftest import REPO
 EXAMPLE = REPO / "data" / "example" / "sketch_landmarks.json"
 
 
-@pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct
-
-    return reconstruct.Reconstructor(model_dir)
-
-
 def _held_file(rec, i=0):
     """A camera-known 1 px landmark file of held-out subject ``i`` (the evaluation's protocol)
     and its truth (#V by 3)."""

@@ -30,11 +30,6 @@ def toy():
     options.METHOD.remove("toy")
 
 
-@pytest.fixture(scope="module")
-def rec(model_dir):
-    return reconstruct.Reconstructor(model_dir)
-
-
 def test_a_registered_method_runs_through_the_pipeline(toy, rec):
     lf = lfm.read(EXAMPLE)
     out = pipeline.run(rec, pipeline.Request(lf, reconstruct.Settings(method="toy"),

@@ -5,13 +5,6 @@ import pytest
 
 
 @pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct
-
-    return reconstruct.Reconstructor(model_dir)
-
-
-@pytest.fixture(scope="module")
 def heldout(model_dir):
     return np.load(model_dir / "dataset" / "heldout_vertices.npy")
 

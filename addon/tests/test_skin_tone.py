@@ -119,6 +119,14 @@ def test_native_affine_map_equals_the_numpy_path(native):
     b, rb = st.transfer_tone(img, forehead, valid, [0.4, 0.26, 0.18])
     assert np.abs(a - b).max() < 1e-5
     assert np.array_equal(a[~valid], img[~valid])
+    # the forehead's flat indices and the valid texels' (what the synthesizer caches) give the
+    # masks' result exactly, on both paths
+    for fs, want, rep in ((native, a, ra), (None, b, rb)):
+        c, rc = st.transfer_tone(img, np.flatnonzero(forehead), valid, [0.4, 0.26, 0.18], fs,
+                                 valid_index=np.flatnonzero(valid))
+        assert np.array_equal(c, want) and rc.as_dict() == rep.as_dict()
+    with pytest.raises(ValueError, match="no texels"):
+        st.transfer_tone(img, np.zeros(0, np.int64), valid, [0.4, 0.26, 0.18])
     with pytest.raises(ValueError, match="mask"):
         native.apply_affine_color(img, valid[:50], np.eye(4, 3))
     with pytest.raises(ValueError, match="4 by 3"):
@@ -127,3 +135,4 @@ def test_native_affine_map_equals_the_numpy_path(native):
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="finite"):
         native.apply_affine_color(img, valid, bad)
+

@@ -84,6 +84,42 @@ def test_scan_moves_the_points_with_the_picture():
         assert out[i, j] < np.median(out) - 0.2
 
 
+def test_sketchy_traces_the_lines_twice_and_keeps_the_points():
+    from facesketch.evaluation import style_shift as ss
+
+    lum, pts = _drawing(512)
+    out, moved = ss.apply("sketchy", lum, pts, 0, 2)
+    assert np.array_equal(moved, pts) and out.shape == lum.shape
+    assert np.all(out <= lum + 1e-12)  # only ink added, the first tracing stays
+    added = (lum - out) > 0.2
+    assert added.sum() > 0.2 * (lum < 0.5).sum()  # a second, displaced tracing
+    assert not (added & (lum < 0.5)).all()
+
+
+def test_warp_moves_the_points_with_the_picture():
+    """A dark dot at a few points: after the bend, the moved points sit on the dots."""
+    from facesketch.evaluation import style_shift as ss
+
+    size = 400
+    lum = np.ones((size, size))
+    pts = np.array([[100.5, 120.5], [300.5, 90.5], [200.5, 310.5], [250.5, 250.5]]
+                   + [[120.5, 200.5]] * 4 + [[280.5, 200.5]] * 4 + [[200.5, 200.5]] * 75)
+    for x, y in pts[:4]:
+        lum[int(y) - 3:int(y) + 4, int(x) - 3:int(x) + 4] = 0.0
+    shifts = []
+    for index in range(3):
+        out, moved = ss.apply("warp", lum, pts, 0, index)
+        assert out.shape == lum.shape
+        for (x, y), (x0, y0) in zip(moved[:4], pts[:4]):
+            i, j = int(y), int(x)
+            patch = out[i - 8:i + 9, j - 8:j + 9]
+            ii, jj = np.nonzero(patch < 0.5)
+            assert len(ii) > 0
+            assert abs(ii.mean() - 8) <= 1.0 and abs(jj.mean() - 8) <= 1.0
+            shifts.append(np.hypot(x - x0, y - y0))
+    assert max(shifts) > 1.0  # the picture (and the points) did move
+
+
 def test_flatten_paper_makes_toned_paper_white_and_keeps_the_lines():
     from facesketch.core import detect
 

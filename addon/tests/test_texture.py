@@ -10,13 +10,6 @@ from conftest import REPO
 
 
 @pytest.fixture(scope="module")
-def rec(model_dir):
-    from facesketch.core import reconstruct
-
-    return reconstruct.Reconstructor(model_dir)
-
-
-@pytest.fixture(scope="module")
 def synth(rec):
     return rec.texture_synthesizer(256)
 
@@ -81,6 +74,10 @@ def test_synthesized_texture_uses_each_regions_choice(rec, synth):
     want, _ = skin_tone.transfer_tone(img, synth.forehead_mask, synth.layout.valid,
                                       rec.model.skin_tones.means[2], rec.fs)
     assert np.array_equal(full, want) and finfo["regions"] == info["regions"]
+    # the cached layouts: computed once, read-only, the masks' own indices
+    assert np.array_equal(synth.layout.valid_index, np.flatnonzero(synth.layout.valid))
+    assert np.array_equal(synth.forehead_index, np.flatnonzero(synth.forehead_mask))
+    assert not synth.layout.valid_index.flags.writeable and not synth.forehead_mask.flags.writeable
     assert np.abs(full[~synth.layout.valid] - base[~synth.layout.valid]).max() < 1e-6
 
 

@@ -91,6 +91,8 @@ def test_evaluation_decomposes_both_sets(model_dir, tmp_path):
     table = (tmp_path / "table.md").read_text()
     assert "second held-out set" in table and "| wide | meshik |" in table
     assert (tmp_path / "fig" / "eval_decomposition.png").stat().st_size > 10000
+    assert (tmp_path / "fig" / "uncertainty_heatmap.png").stat().st_size > 10000
+    assert str(tmp_path / "fig" / "uncertainty_heatmap.png") in doc["figures"]
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["wide"]["decomposition"]["methods"]["meshik"]["rigid_mm"] > 0
 

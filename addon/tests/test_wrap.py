@@ -118,6 +118,41 @@ def test_no_frontal_face_on_an_egg(wm):
     assert "--landmarks" not in msg and "+Y up" not in msg
 
 
+def _cube(n=24, half=80.0):
+    """A closed cube mesh (each side an n by n grid of quads split in two), mm."""
+    g = np.linspace(-1.0, 1.0, n + 1)
+    verts, tris = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            a, b = np.meshgrid(g, g, indexing="ij")
+            p = np.zeros((n + 1, n + 1, 3))
+            p[..., axis] = sign
+            p[..., (axis + 1) % 3], p[..., (axis + 2) % 3] = a, b
+            base = sum(len(x) for x in verts)
+            idx = base + np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+            q = np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], -1)
+            q = q.reshape(-1, 4)
+            t = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+            tris.append(t if sign > 0 else t[:, ::-1])
+            verts.append(p.reshape(-1, 3))
+    v = np.concatenate(verts) * half
+    f = np.concatenate(tris)
+    uniq, inv = np.unique(np.round(v, 6), axis=0, return_inverse=True)  # weld the edges
+    return uniq, inv.ravel()[f]
+
+
+@pytest.mark.parametrize("shape", ["sphere", "cube"])
+def test_no_frontal_face_on_a_sphere_or_a_cube(wm, shape):
+    """Several detection starts (sizes, nose candidates) must not make a face out of a sphere or
+    a cube: each is refused as "no frontal face found", with the reason."""
+    v, f = _ellipsoid(5, radii=(90.0, 90.0, 90.0)) if shape == "sphere" else _cube()
+    m = _mesh(v, f)
+    m.triangles = wrap._nr.orient_front(m.vertices, m.triangles)
+    with pytest.raises(ValueError, match=f"{shape}.obj: no frontal face found \\((landmark "
+                                         "detector confidence 0\\.[0-4]|the detected points)"):
+        wrap.wrap_mesh(m, wm, where=f"{shape}.obj")
+
+
 def test_a_binary_file_is_not_an_obj(tmp_path):
     p = tmp_path / "sketch.obj"
     p.write_bytes(b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR" + bytes(64))
@@ -163,3 +198,27 @@ def test_cli_bad_inputs_exit_2_with_one_line_and_write_nothing(tmp_path, model_d
     r = _cli("make-cs-face", egg, "--out", out, "--model", model_dir)
     assert r.returncode == 2 and "no frontal face found" in r.stderr.splitlines()[-1]
     assert not out.exists()
+
+
+def test_implausible_size_is_refused_with_the_fix():
+    """A character 1000x too big (a model in mm imported into Blender as metres: the goblin came
+    in 155 m wide) or too small is refused before any detection, naming its size and the scale
+    that fixes it in the caller's units; a face-sized mesh passes unchanged."""
+    v, f = _ellipsoid(3)  # 160 mm wide
+    wrap.prepare_mesh(_mesh(v, f), "ok.obj")
+    with pytest.raises(ValueError, match="'Goblin': the mesh is 160 m wide; a face is about "
+                                         "0.15 m: if it was modelled in millimetres, scale it "
+                                         "by 0.001"):
+        wrap.prepare_mesh(_mesh(v * 1000, f), "'Goblin'", caller="blender")
+    with pytest.raises(ValueError, match="m.obj: the mesh is 0.16 mm wide; a face is about "
+                                         "150 mm .*if it was modelled in metres, scale it by "
+                                         "1000"):
+        wrap.prepare_mesh(_mesh(v / 1000, f), "m.obj")
+
+
+def test_too_few_faces_in_the_artists_words():
+    v, f = _cube(1)  # a plain cube: 12 triangles
+    with pytest.raises(ValueError, match="'Cube': the mesh has too few faces to be a face: 12 "
+                                         "triangles") as e:
+        wrap.prepare_mesh(_mesh(v, f), "'Cube'")
+    assert "non-degenerate" not in str(e.value)

@@ -15,11 +15,17 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tools"))
 import cs_face_test_meshes as tm  # noqa: E402
 
-from facesketch.core import cartoon, obj, wrap  # noqa: E402
+from facesketch.core import cartoon, meshfile, obj, wrap  # noqa: E402
 
-#: Detected landmarks (a front line drawing and the sketch detector) against the truth, mm:
-#: measured 3.3 (MakeHuman) to 6.3 (big eyes); documented in docs/addon.md.
-DETECTED_MEAN_MM = 7.5
+#: Automatic landmarks (front line drawings from several starts, the sketch detector, the
+#: median of the passes shaped like a face, then the fit, detected points at weight 0.1)
+#: against the truth, mean over the 83 wrapped landmarks, mm: measured 3.2 (big eyes), 3.8 (long
+#: nose), 3.2 (MakeHuman) (it was 5.0 / 5.4 / 3.7 with one start and weight 0.25). The issue's
+#: goal (2 mm) is not met; docs/addon.md.
+DETECTED_MEAN_MM = {"ict_big_eyes": 3.8, "ict_long_nose": 4.4, "mh_square_jaw": 3.9}
+#: ... on the bundled styles (template topology: their landmark vertices are the truth), mm:
+#: measured 2.7 (elf) to 8.1 (chibi); toon and chibi were not found before (confidence 0.36).
+STYLE_MEAN_MM = 9.5
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +106,7 @@ def test_wrap_with_true_landmarks(name, meshes, wm, tmp_path):
         assert rep["texture"]["source"] == "material colour"
 
 
-@pytest.mark.parametrize("name", ["ict_big_eyes", "mh_square_jaw"])
+@pytest.mark.parametrize("name", ["ict_big_eyes", "ict_long_nose", "mh_square_jaw"])
 def test_wrap_with_detected_landmarks(name, meshes, wm, tmp_path):
     m, path = meshes[name]
     out = tmp_path / "cs"
@@ -115,7 +121,8 @@ def test_wrap_with_detected_landmarks(name, meshes, wm, tmp_path):
     assert rep["landmarks"]["source"] == "detected"
     cv, _ = _wrapped_landmarks(out, rep, wm)
     err = np.linalg.norm(cv[wm.landmark_vertices] - m.landmarks, axis=1)
-    assert err.mean() < DETECTED_MEAN_MM, err.mean()
+    print(f"{name}: detected landmarks mean {err.mean():.2f} max {err.max():.2f} mm")
+    assert err.mean() < DETECTED_MEAN_MM[name], err.mean()
     assert (out / "front.png").is_file()
     # the detected points, edited and given back as the 2D file, are read again
     rep2 = wrap.make_cs_face(path, tmp_path / "again", out / "front_landmarks.json", wrap_model=wm)
@@ -138,3 +145,104 @@ def test_wrap_without_scipy_meets_the_time_goal(meshes, wm, tmp_path, monkeypatc
     assert rep["landmark_residual_mm"]["max"] <= 2.0 and rep["folded_triangles"] == 0
     sd = rep["surface_distance_template_to_character_mm"]["covered"]
     assert sd["mean"] < 1.0 and sd["p95"] < 3.0, sd
+
+
+@pytest.mark.parametrize("style", ["toon", "goblin", "anime", "chibi", "caricature", "elf"])
+def test_bundled_styles_are_found_automatically(style, wm):
+    """Every bundled CS-face is found as a face without --landmarks (toon and chibi, whose
+    cranium is ahead of the nose, were refused: the nose candidates and the starts at several
+    sizes find them), the wrap does not fold, and its landmarks are near the true ones."""
+    from facesketch.core import meshfile
+
+    path = REPO / "data" / "cartoon" / style / "face.obj"
+    truth = obj.read_obj(path)[0][wm.landmark_vertices]
+    w = wrap.wrap_mesh(meshfile.load_mesh(path), wm, None, where=str(path))
+    assert w.report["landmarks"]["source"] == "detected"
+    assert w.report["landmarks"]["detection"]["confidence"] >= wrap.MIN_CONFIDENCE
+    assert w.report["folded_triangles"] == 0
+    err = np.linalg.norm(w.fit.character_vertices[wm.landmark_vertices] - truth, axis=1)
+    print(f"{style}: detected landmarks mean {err.mean():.2f} max {err.max():.2f} mm")
+    assert err.mean() < STYLE_MEAN_MM, err.mean()
+
+
+def test_procedural_head(meshes, wm, tmp_path):
+    """A head made by a procedure only (tools/cs_face_test_meshes.procedural_head: a
+    superellipsoid with relief, its own topology and vertex count, truth by construction):
+    with its true landmarks the wrap meets the residual goal without folds and keeps its big
+    eyes; without them it is found as a face and wraps without folds."""
+    m, path = meshes["procedural_head"]
+    assert 11000 < len(m.vertices) < 13000
+    assert len(m.vertices) not in {len(x[0].vertices) for k, x in meshes.items()
+                                   if k != "procedural_head"}
+    rep = wrap.make_cs_face(path, tmp_path / "given", path.parent / "truth.json", wrap_model=wm)
+    print(f"procedural head, given: residual {rep['landmark_residual_mm']}")
+    assert rep["landmark_residual_mm"]["max"] <= 2.0, rep["landmark_residual_mm"]
+    assert rep["folded_triangles"] == 0 and rep["degenerate_triangles"] == 0
+    sd = rep["surface_distance_template_to_character_mm"]["covered"]
+    assert sd["mean"] < 1.0 and sd["p95"] < 3.0, sd
+    cv, _ = _wrapped_landmarks(tmp_path / "given", rep, wm)
+    got, want = _measures(cv[wm.landmark_vertices]), _measures(m.landmarks)
+    assert abs(got["eye/iod"] / want["eye/iod"] - 1) < 0.06, (got, want)
+    rep = wrap.make_cs_face(path, tmp_path / "auto", None, wrap_model=wm)
+    assert rep["landmarks"]["source"] == "detected" and rep["folded_triangles"] == 0
+    cv, _ = _wrapped_landmarks(tmp_path / "auto", rep, wm)
+    err = np.linalg.norm(cv[wm.landmark_vertices] - m.landmarks, axis=1)
+    inner = err[:68]
+    print(f"procedural head, detected: landmarks mean {err.mean():.2f} max {err.max():.2f} mm, "
+          f"without the outline {inner.mean():.2f} / {inner.max():.2f} mm")
+    # measured 9.3 mean, 3.8 without the outline (which slides on the head's sides: max
+    # 48 mm); a weak bound
+    assert err.mean() < 11.0 and inner.mean() < 4.5, (err.mean(), inner.mean())
+
+
+def test_only_edited_landmarks_are_given(meshes, wm):
+    """The add-on's empties: the artist moves the 5 worst detected points onto the true ones;
+    only those are given (full weight), the other detected points stay soft. The edited points
+    are met; the unedited ones are not pinned (taking all of them as given, as moving one empty
+    used to, makes this fit fold on the detected points' errors)."""
+    from facesketch.core import meshfile
+
+    m, path = meshes["mh_square_jaw"]
+    mesh, _ = wrap.prepare_mesh(meshfile.load_mesh(path))
+    pts, ok, _ = wrap.detect_landmarks(wm, mesh)
+    off = np.where(ok, np.linalg.norm(pts - m.landmarks, axis=1), -1.0)
+    worst = np.argsort(off)[::-1][:5]
+    pts = pts.copy()
+    pts[worst] = m.landmarks[worst]
+    detected = np.ones(83, bool)
+    detected[worst] = False
+    w = wrap.wrap_mesh(mesh, wm, (pts, ok), detected=detected)
+    rep = w.report
+    assert rep["landmarks"]["source"] == "given (5 edited) + detected"
+    assert rep["folded_triangles"] == 0
+    res = dict(zip(np.flatnonzero(ok), rep["landmark_residual_per_point_mm"]))
+    edited = [res[i] for i in worst]
+    kept = [r for i, r in res.items() if i not in set(worst)]
+    print(f"edited: {np.round(off[worst], 1)} mm off, residual {np.round(edited, 2)}; "
+          f"unedited mean {np.mean(kept):.2f} mm")
+    assert max(edited) <= 2.0, edited
+    assert np.mean(kept) > 2.0 * np.mean(edited), (np.mean(kept), np.mean(edited))
+    with pytest.raises(ValueError, match="the wrap folds"):
+        wrap.wrap_mesh(mesh, wm, (pts, ok), detected=False)
+
+
+def test_detection_places_all_83_and_stops_early(meshes, wm):
+    """Place CS-Face Landmarks' points: all 83 on the surface (the sure ones as the fit uses
+    them, the rest marked unsure by ``ok``), with the detection stopped once enough passes
+    counted (was always all starts: 18 passes, 2-3 s in Blender)."""
+    m, path = meshes["mh_square_jaw"]
+    mesh, _ = wrap.prepare_mesh(meshfile.load_mesh(path))
+    said = []
+    pts, ok, info = wrap.detect_landmarks(wm, mesh, said.append, "m.obj")
+    passes = [s for s in said if "pass" in s]
+    print(f"{len(passes)} passes, {int(ok.sum())} sure of 83")
+    assert len(passes) <= 9, passes
+    allp = info["all_points"]
+    assert allp.shape == (83, 3) and np.isfinite(allp).all()
+    assert np.allclose(allp[ok], pts[ok])
+    surf = wrap._nr.Surface(mesh.vertices, mesh.triangles, k=16, native=True)
+    _, _, _, d, _ = surf.query(allp)
+    assert d.max() < 0.5, d.max()
+    # the unsure ones are where a face has them: near the character's true points
+    err = np.linalg.norm(allp - m.landmarks, axis=1)
+    assert err[~ok].mean() < 15.0, err[~ok].mean()

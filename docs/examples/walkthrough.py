@@ -42,11 +42,11 @@ settings.validate()
 print(f"3. settings: {settings}; methods: {', '.join(options.METHOD.words)}")
 
 # 4. 3D landmarks (section 5): PPCA/EM over the landmark PCA, z and the unplaced landmarks
-#    missing, the camera centre re-fitted each iteration. 83 by 3 mm.
-est = rec.landmarks3d(lf, settings.projection, settings)
-lm3 = np.asarray(est.landmarks)
+#    missing, the camera centre re-fitted each iteration; then the size: a known size, else
+#    the bundle's calibrated size prior (factor k). 83 by 3 mm.
+est, lm3, _centre, k, _known = rec.sized_landmarks3d(lf, settings)
 print(f"4. 3D landmarks {lm3.shape}: {est.iterations} EM iterations, reprojection RMS "
-      f"{est.reprojection_rms_px:.2f} px")
+      f"{est.reprojection_rms_px:.2f} px, size factor {k:.4f}")
 
 # 5. The surface (section 6.1): the registered method's function, here MeshIK (the group's
 #    eigen-surfaces bent to the landmarks). #V by 3 mm on the template.

@@ -15,8 +15,8 @@
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
 #include "facesketch/landmarks/landmark_detector.h"
-#include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/model/statistical_model.h"
+#include "facesketch/prior/eigen_surfaces.h"
 
 using namespace facesketch;
 

@@ -33,7 +33,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::abort();  // accepted what png_row_bytes refused
   }
   if (!as_given) {
-    height = static_cast<int>(std::max<std::size_t>(1, std::min<std::size_t>(256, n / (row_bytes + 1))));
+    height =
+        static_cast<int>(std::max<std::size_t>(1, std::min<std::size_t>(256, n / (row_bytes + 1))));
     if (n >= static_cast<std::size_t>(height) * (row_bytes + 1)) n = height * (row_bytes + 1);
   }
   std::vector<std::uint8_t> rows;

@@ -91,8 +91,7 @@ void model_corpus(const fs::path& dir) {
   };
   variant("total_variance_0x0",
           [](ArrayArchive& a) { a.put("landmark_pca.total_variance", MatrixXdR(0, 0)); });
-  variant("box_aspect_0x0",
-          [](ArrayArchive& a) { a.put("detector.box_aspect", MatrixXdR(0, 0)); });
+  variant("box_aspect_0x0", [](ArrayArchive& a) { a.put("detector.box_aspect", MatrixXdR(0, 0)); });
   variant("neighbour_84", [](ArrayArchive& a) {
     MatrixXiR nb = a.int_matrix("detector.neighbours");
     nb(1, 1) = 84;
@@ -110,8 +109,12 @@ void model_corpus(const fs::path& dir) {
   // the 62-byte file: a byte string of 2^40 bytes declared with cols = 0
   fuzz::Bytes b62 = read(dir / "empty_archive");
   b62.resize(b62.size() - 16);  // drop the entry count and the checksum
-  auto u32 = [&](std::uint32_t x) { b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 4); };
-  auto u64 = [&](std::uint64_t x) { b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 8); };
+  auto u32 = [&](std::uint32_t x) {
+    b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 4);
+  };
+  auto u64 = [&](std::uint64_t x) {
+    b62.insert(b62.end(), (unsigned char*)&x, (unsigned char*)&x + 8);
+  };
   u64(1);
   u32(1);
   b62.push_back('x');
@@ -132,9 +135,9 @@ void png_corpus(const fs::path& dir) {
       const std::size_t rb = png_row_bytes(w, bpps[bi]);
       std::vector<std::uint8_t> rows(rb * h);
       for (auto& x : rows) x = static_cast<std::uint8_t>(rng() % 4 == 0 ? rng() : 128);
-      const auto stream = png_filter(rows.data(), h, rb, bpps[bi] < 8 ? 1 : bpps[bi] / 8,
-                                     static_cast<PngFilter>(filter),
-                                     static_cast<PngFilter>((filter + 1) % 5));
+      const auto stream =
+          png_filter(rows.data(), h, rb, bpps[bi] < 8 ? 1 : bpps[bi] / 8,
+                     static_cast<PngFilter>(filter), static_cast<PngFilter>((filter + 1) % 5));
       fuzz::Bytes b = {static_cast<unsigned char>((w - 1) & 255),
                        static_cast<unsigned char>((w - 1) >> 8),
                        static_cast<unsigned char>(h - 1),
@@ -190,7 +193,8 @@ void image_corpus(const fs::path& dir) {
     far.pixels[i] = i % 2 ? 0.5f : 1e30f;
     same.pixels[i] = 0.5f;
   }
-  write(dir / "regression_far_initial_points", fuzz::encode_image(far, fuzz::kInitialPoints, ~0ULL));
+  write(dir / "regression_far_initial_points",
+        fuzz::encode_image(far, fuzz::kInitialPoints, ~0ULL));
   write(dir / "regression_same_initial_points",
         fuzz::encode_image(same, fuzz::kInitialPoints, ~0ULL));
   write(dir / "blank_100", fuzz::encode_image(Image(100, 100, 1, 1.0f), 0, 0));
@@ -202,7 +206,8 @@ void image_corpus(const fs::path& dir) {
   const float more[3] = {1.0f, 1.0f, 1.0f};
   stripes.insert(stripes.end(), (const unsigned char*)more, (const unsigned char*)more + 12);
   write(dir / "stripes_200x150", stripes);
-  write(dir / "tiny_wrong_count", fuzz::encode_image(drawing(20, 20, 1), fuzz::kWrongPixelCount, 0));
+  write(dir / "tiny_wrong_count",
+        fuzz::encode_image(drawing(20, 20, 1), fuzz::kWrongPixelCount, 0));
 }
 
 }  // namespace

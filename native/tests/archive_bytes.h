@@ -84,8 +84,9 @@ inline ArchiveLayout walk_archive(const Bytes& b, bool payload_fields = true) {
     const size_t start = pos;
     if (!take(n, ArchiveField::byte, false)) return out;
     if (payload_fields) {
-      const auto kind = type == 1 ? ArchiveField::f64 : type == 2 ? ArchiveField::i32
-                                                                  : ArchiveField::byte;
+      const auto kind = type == 1   ? ArchiveField::f64
+                        : type == 2 ? ArchiveField::i32
+                                    : ArchiveField::byte;
       for (size_t o = 0; o < n; o += elem) out.fields.push_back({kind, start + o, elem});
     }
   }

@@ -13,8 +13,8 @@
 #include "../src/landmarks/asm_common.h"
 #include "facesketch/error.h"
 #include "facesketch/io/array_archive.h"
-#include "facesketch/model/statistical_model.h"
 #include "facesketch/landmarks/landmark_detector.h"
+#include "facesketch/model/statistical_model.h"
 #include "facesketch/texture/rasterize_uv.h"
 #include "test_models.h"
 

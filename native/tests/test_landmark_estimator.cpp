@@ -3,39 +3,16 @@
 
 #include "facesketch/landmarks/landmark_estimator.h"
 #include "facesketch/prior/pca.h"
-#include "test_support.h"
+#include "landmark_fixtures.h"
 
 using namespace facesketch;
 
 namespace {
 
-// 30 landmarks on a face-like bump, 40 samples varying in 3 smooth modes.
-MatrixXdR samples(int n, int nl = 30) {
-  MatrixXdR base(nl, 3);
-  for (int i = 0; i < nl; ++i) {
-    const double a = 2.0 * M_PI * i / nl, r = 40.0 + 15.0 * (i % 3);
-    base.row(i) << r * std::cos(a), 1.2 * r * std::sin(a), 60.0 * std::exp(-r * r / 3000.0);
-  }
-  const MatrixXdR c = test::random_matrix(n, 3, 7, 1.0);
-  MatrixXdR out(n, 3 * nl);
-  for (int s = 0; s < n; ++s)
-    for (int i = 0; i < nl; ++i) {
-      const double x = base(i, 0), y = base(i, 1), z = base(i, 2);
-      out(s, 3 * i) = x * (1 + 0.05 * c(s, 0));
-      out(s, 3 * i + 1) = y + 3.0 * c(s, 1) * std::cos(x / 30.0);
-      out(s, 3 * i + 2) = z * (1 + 0.1 * c(s, 2));
-    }
-  return out;
-}
+// 30 landmarks on a face-like bump, n samples varying in 3 smooth modes.
+MatrixXdR samples(int n, int nl = 30) { return test::bump_samples(n, nl); }
 
-Camera perspective(double f) {
-  Camera cam;
-  cam.projection = Projection::Perspective;
-  cam.focal_length_px = f;
-  cam.principal_point = Eigen::Vector2d(512, 512);
-  cam.width = cam.height = 1024;
-  return cam;
-}
+Camera perspective(double f) { return test::perspective_camera(f); }
 
 MatrixXdR row_points(const MatrixXdR& s, int row) {
   const Eigen::RowVectorXd r = s.row(row);

@@ -126,8 +126,8 @@ std::vector<Corruption> corruptions() {
       // the out-of-range indices
       {"region landmark 5000", set_i("region.0.landmarks", 0, 0, 5000), "region.0",
        "landmark 0 of 'left' is 5000 (expected 0..8)"},
-      {"deformation subject 100001", set_i("deformation.0.subjects", 0, 3, 100001),
-       "deformation.0", "is 100001 (expected 0..23)"},
+      {"deformation subject 100001", set_i("deformation.0.subjects", 0, 3, 100001), "deformation.0",
+       "is 100001 (expected 0..23)"},
       {"detector neighbour 84", set_i("detector.neighbours", 4, 1, 84), "detector",
        "neighbour 1 of landmark 4 is 84 (expected 0..8)"},
       {"detector neighbour -1", set_i("detector.neighbours", 0, 0, -1), "detector",
@@ -265,12 +265,10 @@ std::vector<Corruption> corruptions() {
        "skin_tones", "means is 10x2 (expected 10x3"},
       {"likelihood row sum", set_d("skin_tones.likelihood", 5, 0, 0.75), "skin_tones",
        "likelihood row 5 sums to"},
-      {"missing means", [](A& a) { a.take_matrix("skin_tones.means"); }, "",
-       "'skin_tones.means'"},
+      {"missing means", [](A& a) { a.take_matrix("skin_tones.means"); }, "", "'skin_tones.means'"},
       // detector
       {"detector levels 9", set_i("detector.header", 0, 1, 9), "detector", "out of range"},
-      {"detector blur 1e300", set_d("detector.options", 0, 1, 1e300), "detector",
-       "out of range"},
+      {"detector blur 1e300", set_d("detector.options", 0, 1, 1e300), "detector", "out of range"},
       {"detector 3 images", set_i("detector.header", 0, 5, 3), "detector",
        "trained on 3 images (expected >= 10)"},
       {"detector version", set_i("detector.header", 0, 0, 7), "detector", "detector version 7"},
@@ -290,7 +288,9 @@ std::vector<Corruption> corruptions() {
       {"p90 zero", set_d("detector.profile_cost_p90.0", 0, 3, 0.0), "detector",
        "profile_cost_p90.0 has a value"},
       {"detector shape mean scaled",
-       [](A& a) { a.put("detector.shape.mean", MatrixXdR(doubles(a, "detector.shape.mean") * 2.0)); },
+       [](A& a) {
+         a.put("detector.shape.mean", MatrixXdR(doubles(a, "detector.shape.mean") * 2.0));
+       },
        "detector", "the shape mean is not centred with unit norm"},
       {"detector shape dimension", narrower_pca("detector.shape"), "detector.shape",
        "mean has 17 values (expected 18)"},
@@ -440,9 +440,17 @@ void corrupt_field(test::Bytes& b, const test::ArchiveField& f, std::mt19937_64&
     case test::ArchiveField::i32: {
       int v;
       std::memcpy(&v, p, 4);
-      const long long choices[] = {-1, std::numeric_limits<int>::min(),
-                                   std::numeric_limits<int>::max(), 0, v + 1LL, v - 1LL,
-                                   100001, 5000, 84, 2, 3};
+      const long long choices[] = {-1,
+                                   std::numeric_limits<int>::min(),
+                                   std::numeric_limits<int>::max(),
+                                   0,
+                                   v + 1LL,
+                                   v - 1LL,
+                                   100001,
+                                   5000,
+                                   84,
+                                   2,
+                                   3};
       const int out = static_cast<int>(choices[rng() % std::size(choices)]);
       std::memcpy(p, &out, 4);
       break;
@@ -456,9 +464,8 @@ void corrupt_field(test::Bytes& b, const test::ArchiveField& f, std::mt19937_64&
     default: {  // length, count and dimension fields
       std::uint64_t v = 0;
       std::memcpy(&v, p, f.size);
-      const std::uint64_t choices[] = {0,          1,           v + 1,       v - 1,
-                                       v * 2,      0x7fffffff,  0x80000000,  1ULL << 40,
-                                       1ULL << 63, ~0ULL,       v + 8,       1025};
+      const std::uint64_t choices[] = {0,          1,          v + 1,      v - 1, v * 2, 0x7fffffff,
+                                       0x80000000, 1ULL << 40, 1ULL << 63, ~0ULL, v + 8, 1025};
       const std::uint64_t out = choices[rng() % std::size(choices)];
       std::memcpy(p, &out, f.size);
       break;

@@ -34,20 +34,24 @@ std::string invalid_argument_message(F&& f) {
   return "";
 }
 
-const PngFilter kAllFilters[] = {PngFilter::none, PngFilter::sub, PngFilter::up,
-                                 PngFilter::average, PngFilter::paeth};
+const PngFilter kAllFilters[] = {PngFilter::none, PngFilter::sub, PngFilter::up, PngFilter::average,
+                                 PngFilter::paeth};
 
 // Two 4-byte rows, one byte per pixel, and each filter type applied to both (computed by hand
 // from the PNG specification; the second row exercises Paeth choosing a, b and c and every
 // filter's modulo-256 wrap-around).
 const Bytes kRow0 = {60, 10, 200, 190};
 const Bytes kRow1 = {100, 7, 30, 255};
-const Bytes kFiltered0[5] = {
-    {60, 10, 200, 190}, {60, 206, 190, 246}, {60, 10, 200, 190}, {60, 236, 195, 90},
-    {60, 206, 190, 246}};
-const Bytes kFiltered1[5] = {
-    {100, 7, 30, 255}, {100, 163, 23, 225}, {40, 253, 86, 65}, {70, 208, 183, 145},
-    {40, 203, 86, 225}};
+const Bytes kFiltered0[5] = {{60, 10, 200, 190},
+                             {60, 206, 190, 246},
+                             {60, 10, 200, 190},
+                             {60, 236, 195, 90},
+                             {60, 206, 190, 246}};
+const Bytes kFiltered1[5] = {{100, 7, 30, 255},
+                             {100, 163, 23, 225},
+                             {40, 253, 86, 65},
+                             {70, 208, 183, 145},
+                             {40, 203, 86, 225}};
 
 Bytes stream_of(int type0, const Bytes& row0, int type1, const Bytes& row1) {
   Bytes s;

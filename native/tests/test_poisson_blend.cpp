@@ -1,18 +1,17 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <gtest/gtest.h>
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <iostream>
 #include <limits>
 #include <random>
 #include <stdexcept>
 #include <vector>
-
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
-#include <cstring>
 
 #include "facesketch/error.h"
 #include "facesketch/texture/poisson_blend.h"
@@ -247,8 +246,8 @@ TEST(PoissonBlend, GuidanceEqualToTheBaseOnTheBoundaryIsTheSolutionItself) {
         y = h;
         break;
       }
-  EXPECT_TRUE(same_bits(poisson_blend(changed, g, mask),
-                        reference_poisson_blend(changed, g, mask, {})));
+  EXPECT_TRUE(
+      same_bits(poisson_blend(changed, g, mask), reference_poisson_blend(changed, g, mask, {})));
   // The inputs are checked as before: a non-finite guidance texel in Ω throws.
   Image nan = g;
   for (size_t i = 0; i < mask.size(); ++i)

@@ -171,7 +171,8 @@ const SurfaceFixture& surface_fixture() {
     BuildOptions o;
     o.deformation_variance = 0.999;
     fx.model = build_statistical_model(data, o);
-    const MatrixXdR toon = fx.model.mean_vertices + 2.0 * (fx.subjects[12] - fx.model.mean_vertices);
+    const MatrixXdR toon =
+        fx.model.mean_vertices + 2.0 * (fx.subjects[12] - fx.model.mean_vertices);
     fx.cartoon = deformation_gradients(fx.model.mean_vertices, toon, fx.model.triangles);
     return fx;
   }();

@@ -209,8 +209,8 @@ TEST(StatisticalModel, SectionsDecodeOnlyWhatIsAsked) {
     std::ifstream in(path, std::ios::binary);
     bytes.assign(std::istreambuf_iterator<char>(in), {});
   }
-  const std::string key = "deformation." + std::to_string(full.deformation.size() - 1) +
-                          ".stretch.components";
+  const std::string key =
+      "deformation." + std::to_string(full.deformation.size() - 1) + ".stretch.components";
   auto it = std::search(bytes.begin(), bytes.end(), key.begin(), key.end());
   ASSERT_NE(it, bytes.end());
   const size_t payload = static_cast<size_t>(it - bytes.begin()) + key.size() + 1 + 16 + 8;

@@ -31,8 +31,8 @@ void square(MatrixXdR& uv, MatrixXiR& f) {
 // fast paths must reproduce bit for bit: a full-grid gutter pass per ring (rasterize_uv) and a
 // per-texel lookup through Image::at (resample_texture).
 
-bool reference_barycentric(const double* a, const double* b, const double* c, double px,
-                           double py, double* w) {
+bool reference_barycentric(const double* a, const double* b, const double* c, double px, double py,
+                           double* w) {
   const double d = (b[1] - c[1]) * (a[0] - c[0]) + (c[0] - b[0]) * (a[1] - c[1]);
   if (std::abs(d) < 1e-300) return false;
   w[0] = ((b[1] - c[1]) * (px - c[0]) + (c[0] - b[0]) * (py - c[1])) / d;

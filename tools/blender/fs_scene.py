@@ -1,31 +1,30 @@
 """Scene helpers shared by the headless Blender scripts in tools/blender (runs inside Blender)."""
 
+import importlib.util
 import os
+from pathlib import Path
 
 import bpy
 
 #: Model millimetres to Blender metres.
 MM = 0.001
 
-#: Principled BSDF inputs renamed in Blender 4.0: the 4.0+ name first, then the 3.x name.
-BSDF_INPUT_NAMES = {
-    "Specular": ("Specular IOR Level", "Specular"),
-    "Subsurface": ("Subsurface Weight", "Subsurface"),
-    "Transmission": ("Transmission Weight", "Transmission"),
-    "Coat": ("Coat Weight", "Clearcoat"),
-    "Sheen": ("Sheen Weight", "Sheen"),
-    "Emission": ("Emission Color", "Emission"),
-}
+
+def _load_versions():
+    """The extension's bpy-free blender_versions module, loaded by path: the one table of the
+    Blender-version differences (BSDF socket names, ``use_nodes``) for the add-on and these
+    scripts, which run in Blender's own Python without the extension installed."""
+    path = Path(__file__).resolve().parents[2] / "addon" / "extension" / "blender_versions.py"
+    spec = importlib.util.spec_from_file_location("facesketch_blender_versions", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def bsdf_input(node, name):
-    """The input socket ``name`` of a Principled BSDF under this Blender's name for it
-    (BSDF_INPUT_NAMES); KeyError if it has none."""
-    for n in BSDF_INPUT_NAMES.get(name, (name,)):
-        sock = node.inputs.get(n)
-        if sock is not None:
-            return sock
-    raise KeyError(f"{node.name}: no input {name!r}")
+_versions = _load_versions()
+BSDF_INPUT_NAMES = _versions.BSDF_INPUT_NAMES
+bsdf_input = _versions.bsdf_input
+node_tree = _versions.node_tree
 
 
 def set_subsurface(node, scale_m):
@@ -41,17 +40,6 @@ def set_subsurface(node, scale_m):
         node.inputs["Subsurface Scale"].default_value = scale_m
     else:
         node.inputs["Subsurface"].default_value = scale_m
-
-
-def node_tree(idblock, enable=False):
-    """The node tree a material or world shades with, or None. ``enable`` switches its nodes
-    on first: ``use_nodes`` before Blender 5.0, which deprecates it (a 5.0+ material or world
-    always uses its node tree)."""
-    if bpy.app.version >= (5, 0, 0):
-        return idblock.node_tree
-    if enable:
-        idblock.use_nodes = True
-    return idblock.node_tree if idblock.use_nodes else None
 
 
 def principled(nt):

@@ -86,6 +86,31 @@ def _write_head(tmp: Path, data: Path | None, subjects: list[dict], progress=Non
             "info": assets["info"]}
 
 
+def _size_calibration(model_file: Path, train_vertices: Path, progress=None) -> dict:
+    """The calibrated size prior and uncertainty scales of the model
+    (building/size_calibration.py, issue 14), leave-one-out on the training subjects."""
+    import numpy as np
+
+    from ..core import known_size as _known_size
+    from ..core import native as _native
+    from ..core import surfaces as _surfaces
+    from . import size_calibration
+
+    fs = _native.load()
+    model = fs.load_statistical_model(str(model_file), detector=False)
+    entry = size_calibration.fit(fs, model)
+    entry["surface_scale"] = round(size_calibration.fit_surface(
+        fs, model, np.load(train_vertices), _surfaces.LINEAR_NOISE_MM2), 6)
+    # Never write a bundle the runtime would refuse to open (ModelBundle.open checks the same).
+    _known_size.check_calibration(entry, f"{model_file}: fitted size_calibration")
+    if progress:
+        progress(f"size calibration: factor {entry['factor']:.4f} (bias before "
+                 f"{100 * entry['bias_before']:+.2f}%), log std {entry['log_std']:.4f}; "
+                 f"uncertainty scales: landmarks {entry['posterior_scale']:.3f}, surface "
+                 f"{entry['surface_scale']:.3f}")
+    return entry
+
+
 def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
           out: os.PathLike | str | None = None, data: os.PathLike | str | None = None,
           head: bool = True, progress=None) -> Path:
@@ -131,6 +156,9 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
                "texture_size": subjects_doc.get("settings", {}).get("texture_size")}
         if head_doc is not None:
             doc["head"] = head_doc
+        doc["size_calibration"] = _size_calibration(model_dir / _bundle.MODEL_FILE,
+                                                    model_dir / "dataset" / "train_vertices.npy",
+                                                    progress)
         (tmp / _bundle.MANIFEST).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         if out.exists():

@@ -29,12 +29,13 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from . import generator as _generator
 from . import ict as _ict
 from ..core import landmarks83 as _lm
 from . import makehuman as _mh
@@ -62,10 +63,8 @@ class BuildSettings:
     (``CONFIGS["paper"]``: 100 subjects, the paper's count, ``build-model``'s default);
     ``CONFIGS["wide"]`` is the 600-subject wider population (``--config wide``, README).
 
-    The training generator: ``modifier_amplitude`` / ``modifier_fraction`` (each face modifier
-    used with that probability at N(0, amplitude^2)), ``ethnic_dominant`` and ``gender_spread``
-    (mixed ethnicity / gender weights, :func:`.makehuman.sample_subject`), muscle and weight slider
-    ranges, ``asym_amplitude`` (> 0: asymmetric faces with the asym targets) and ``identity_sd``.
+    ``generator``: the training population's face generator (:class:`.generator.GeneratorSettings`:
+    modifier spread, ethnicity / gender mix, slider ranges, asymmetry, ICT identity spread).
     ``texture_count``: only the first that many training subjects get a texture of their own
     (0: all); each further subject shares the texture (skin, tone) of the textured subject of its
     gender x ethnicity nearest in age, so a larger shape population does not enlarge the bundle.
@@ -77,54 +76,51 @@ class BuildSettings:
     train_female: int = 56
     heldout_count: int = 30
     heldout_female: int = 17
-    identity_sd: float = 0.8        # ICT mode coefficients c ~ N(0, identity_sd^2)
-    modifier_amplitude: float = 0.25
+    generator: GeneratorSettings = _generator.PAPER
     texture_size: int = 512
     tone_gain_sd: float = 0.07       # per-subject brightness: gain = exp(N(0, sd^2))
     tone_cast_sd: float = 0.025      # per-channel colour cast: exp(N(0, sd^2)) per channel
     skin_tone_components: int = 10
     landmark_variance: float = 0.95
     deformation_variance: float = 0.95
-    modifier_fraction: float = 0.5
-    ethnic_dominant: tuple = (0.75, 1.0)
-    gender_spread: float = 0.15
-    muscle_range: tuple = (0.35, 0.65)
-    weight_range: tuple = (0.35, 0.65)
-    asym_amplitude: float = 0.0
     texture_count: int = 0
 
     def as_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+        """The stored settings (model.fsm metadata, dataset/subjects.json): flat, the generator's
+        fields among the others in the order of :data:`STORED_KEYS`."""
+        flat = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "generator"}
+        flat.update(self.generator.as_dict())
+        return {k: (list(flat[k]) if isinstance(flat[k], tuple) else flat[k]) for k in STORED_KEYS}
 
-    def population_kw(self) -> dict:
-        """The keyword arguments of :func:`.makehuman.sample_population` for the training set."""
-        return {"modifier_amplitude": self.modifier_amplitude, "symmetric": self.asym_amplitude <= 0,
-                "modifier_fraction": self.modifier_fraction, "asym_amplitude": self.asym_amplitude,
-                "ethnic_dominant": tuple(self.ethnic_dominant), "gender_spread": self.gender_spread,
-                "muscle_range": tuple(self.muscle_range), "weight_range": tuple(self.weight_range)}
+
+#: The key order of :meth:`BuildSettings.as_dict`, the layout the stored settings have always had
+#: (the model file's metadata is compared byte for byte across builds).
+STORED_KEYS = ("train_seed", "heldout_seed", "train_count", "train_female", "heldout_count",
+               "heldout_female", "identity_sd", "modifier_amplitude", "texture_size",
+               "tone_gain_sd", "tone_cast_sd", "skin_tone_components", "landmark_variance",
+               "deformation_variance", "modifier_fraction", "ethnic_dominant", "gender_spread",
+               "muscle_range", "weight_range", "asym_amplitude", "texture_count")
 
 
 #: The build configurations (``build-model --config NAME``): "paper" (the default) reproduces
 #: the 100-subject set of the paper's size; "wide" is the 600-subject wider population, better on
-#: the second held-out set and worse on the first (README "Issue 14").
+#: the second held-out set and worse on the first (README "Issue 14"); its generator is the second
+#: held-out set's (:data:`.generator.WIDE`).
 DEFAULT_CONFIG = "paper"
 CONFIGS = {
-    "wide": BuildSettings(train_count=600, train_female=300, modifier_amplitude=0.4,
-                             modifier_fraction=1.0, ethnic_dominant=(0.5, 1.0), gender_spread=0.3,
-                             muscle_range=(0.15, 0.85), weight_range=(0.15, 0.85),
-                             asym_amplitude=0.3, identity_sd=1.0, deformation_variance=0.5,
-                             texture_count=100),
+    "wide": BuildSettings(train_count=600, train_female=300, generator=_generator.WIDE,
+                          deformation_variance=0.5, texture_count=100),
     "paper": BuildSettings(),
 }
 #: The first held-out set's generator: the paper configuration's, whatever the training config.
-HELDOUT_GENERATOR = BuildSettings()
+HELDOUT_GENERATOR = _generator.PAPER
 
 
 def config(name: str) -> BuildSettings:
     """A copy of build configuration ``name``; ValueError naming it and the known ones."""
     if name not in CONFIGS:
         raise ValueError(f"unknown build configuration {name!r} (expected {', '.join(CONFIGS)})")
-    return BuildSettings(**{k: v for k, v in CONFIGS[name].__dict__.items()})
+    return replace(CONFIGS[name])
 
 
 @dataclass
@@ -176,10 +172,10 @@ def skin_blend(age_years: float) -> list[tuple[str, float]]:
 def forehead_triangles(tmpl: _template.Template, landmarks: list[dict]) -> np.ndarray:
     """Triangles of the forehead patch used for the skin tone (paper section 4) on the template:
     skin_tone.forehead_triangles, the one definition the texture synthesis uses too."""
-    idx = {e["name"]: e["template_vertex"] for e in landmarks}
-    brows = [e["template_vertex"] for e in landmarks if e["region"].startswith("brow")]
-    return _skin_tone.forehead_triangles(tmpl.vertices, tmpl.triangles, brows,
-                                         idx["eye_left_0"], idx["eye_right_0"])
+    return _skin_tone.forehead_triangles(tmpl.vertices, tmpl.triangles,
+                                         [e["template_vertex"] for e in landmarks],
+                                         [e["name"] for e in landmarks],
+                                         [e["region"] for e in landmarks])
 
 
 def _apply_tone(img: np.ndarray, gain: float, cast: np.ndarray) -> np.ndarray:
@@ -248,16 +244,15 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     transfer = _ict.register_ict(tmpl, data)
     t0 = lap("ict_registration", t0)
 
-    train_shapes = _mh.sample_population(s.train_seed, s.train_count, s.train_female, data=data,
-                                         **s.population_kw())
-    held_shapes = _mh.sample_population(s.heldout_seed, s.heldout_count, s.heldout_female,
-                                        data=data, **HELDOUT_GENERATOR.population_kw())
+    train_shapes = s.generator.sample_shapes(s.train_seed, s.train_count, s.train_female, data)
+    held_shapes = HELDOUT_GENERATOR.sample_shapes(s.heldout_seed, s.heldout_count,
+                                                  s.heldout_female, data)
     t0 = lap("makehuman_shapes", t0)
 
     subjects: list[Subject] = []
-    for split, shapes, seed, sd in (("train", train_shapes, s.train_seed, s.identity_sd),
-                                    ("heldout", held_shapes, s.heldout_seed,
-                                     HELDOUT_GENERATOR.identity_sd)):
+    for split, shapes, seed, sd in (
+            ("train", train_shapes, s.train_seed, s.generator.identity_sd),
+            ("heldout", held_shapes, s.heldout_seed, HELDOUT_GENERATOR.identity_sd)):
         rng = np.random.default_rng([seed, 7919])
         for shp in shapes:
             c = rng.normal(0.0, sd, transfer.modes.shape[0])
@@ -347,11 +342,8 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     doc = {"format": "facesketch.dataset", "version": 1, "settings": s.as_dict(),
            "landmark_vertices": [int(i) for i in lm_vertices], "subjects": []}
     for x in subjects:
-        entry = x.shape.params()
-        entry.update({"split": x.split, "gender": x.shape.gender_label,
-                      "ethnicity": x.shape.ethnicity_label,
-                      "identity_coefficients": [round(float(c), 5) for c in x.identity],
-                      "skin": x.skin, "tone": x.tone,
+        entry = _generator.subject_entry(x.shape, x.split, x.identity)
+        entry.update({"skin": x.skin, "tone": x.tone,
                       "forehead_rgb": [round(float(c), 5) for c in x.forehead_rgb],
                       "texture": f"textures/{share.get(x.subject_id, x.subject_id)}.png",
                       "landmarks3d": np.round(x.vertices[lm_vertices], 4).tolist()})

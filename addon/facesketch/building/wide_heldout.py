@@ -3,7 +3,7 @@
 bpy-free. The first held-out set (``dataset/heldout_vertices.npy``) is drawn from the training
 generator itself (same modifier spread, same ethnicity weights, symmetric faces, the same ICT
 identity spread); only the seed differs. This set uses a different generator configuration
-(:class:`WideSettings`), deterministic for its seed:
+(:class:`WideSettings`, its generator :data:`.generator.WIDE`), deterministic for its seed:
 
 * every MakeHuman face modifier active (``modifier_fraction`` 1) at sigma 0.4 (training: half of
   them at sigma 0.25);
@@ -34,7 +34,8 @@ from typing import Callable
 
 import numpy as np
 
-from . import makehuman as _mh
+from . import generator as _generator
+from .generator import GeneratorSettings
 
 FORMAT = "facesketch.heldout_wide"
 VERSION = 1
@@ -46,23 +47,21 @@ NAME = "wide"
 
 @dataclass
 class WideSettings:
-    """The generator configuration of the second held-out set (see the module docstring)."""
+    """The second held-out set: its seed, size and ages, and its generator (see the module
+    docstring; :data:`.generator.WIDE`, which the ``wide`` training configuration shares)."""
 
     seed: int = 3
     count: int = 30
     female: int = 15
-    modifier_amplitude: float = 0.4
-    modifier_fraction: float = 1.0
-    ethnic_dominant: tuple = (0.5, 1.0)
-    gender_spread: float = 0.3
-    muscle_range: tuple = (0.15, 0.85)
-    weight_range: tuple = (0.15, 0.85)
-    asym_amplitude: float = 0.3
-    identity_sd: float = 1.0
+    generator: GeneratorSettings = _generator.WIDE
     ages: tuple = (18.0, 85.0)
 
     def as_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+        """The stored settings (``heldout_wide.json``): flat, the generator's fields in place."""
+        d = {"seed": self.seed, "count": self.count, "female": self.female}
+        d.update(self.generator.as_dict())
+        d["ages"] = list(self.ages)
+        return d
 
 
 @dataclass
@@ -81,22 +80,13 @@ def generate(transfer, data: Path | str | None = None, settings: WideSettings | 
     ``transfer``: the ICT registration (``ict.register_ict``), whose ``modes`` (#M by #V by 3)
     give the identity variation."""
     s = settings or WideSettings()
-    shapes = _mh.sample_population(
-        s.seed, s.count, s.female, modifier_amplitude=s.modifier_amplitude, ages=tuple(s.ages),
-        symmetric=False, data=data, modifier_fraction=s.modifier_fraction,
-        muscle_range=tuple(s.muscle_range), weight_range=tuple(s.weight_range),
-        asym_amplitude=s.asym_amplitude, gender_spread=s.gender_spread,
-        ethnic_dominant=tuple(s.ethnic_dominant))
+    shapes = s.generator.sample_shapes(s.seed, s.count, s.female, data, ages=s.ages)
     rng = np.random.default_rng([s.seed, 7919])
     subjects, verts = [], []
     for shp in shapes:
-        c = rng.normal(0.0, s.identity_sd, transfer.modes.shape[0])
+        c = rng.normal(0.0, s.generator.identity_sd, transfer.modes.shape[0])
         verts.append(shp.vertices + np.tensordot(c, transfer.modes, axes=1))
-        entry = shp.params()
-        entry.update({"split": "heldout_wide", "gender": shp.gender_label,
-                      "ethnicity": shp.ethnicity_label,
-                      "identity_coefficients": [round(float(x), 5) for x in c]})
-        subjects.append(entry)
+        subjects.append(_generator.subject_entry(shp, "heldout_wide", c))
     return subjects, np.stack(verts)
 
 

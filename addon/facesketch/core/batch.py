@@ -66,6 +66,9 @@ class Job:
     output: str = _options.OUTPUT.default    # pipeline.Request's output, iris and eyebrows
     iris: str = _options.IRIS.default
     eyebrows: str = _options.EYEBROWS.default
+    # the per-vertex uncertainty.npz (uncertainty.py): off in a batch, which is for throughput
+    # (about 5 ms CPU an item, as much as the rest of a no-texture reconstruction)
+    uncertainty: bool = False
     report_head: dict = field(default_factory=lambda: {"format": "facesketch.report", "version": 1})
 
 
@@ -82,7 +85,8 @@ def _one(args) -> dict:
     try:
         lf = _lf.read(src)
         request = _pipeline.Request(lf, _JOB.settings, _JOB.texture_size, _JOB.cartoon,
-                                    output=_JOB.output, iris=_JOB.iris, eyebrows=_JOB.eyebrows)
+                                    output=_JOB.output, iris=_JOB.iris, eyebrows=_JOB.eyebrows,
+                                    uncertainty=_JOB.uncertainty)
         result = _pipeline.run(_REC, request)
         head = dict(_JOB.report_head, input=str(Path(src).resolve()), model_file=str(_REC.model_file))
         result.report["timings_ms"]["total"] = round((time.perf_counter() - t0) * 1000.0, 3)

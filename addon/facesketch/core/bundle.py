@@ -20,7 +20,15 @@ This module owns the bundle's layout; nothing else builds its paths. A bundle is
   ``head/skins/<skin>/<file>.png`` (the MakeHuman skins in hm08's body UV layout) and
   ``head/expressions.npz`` (:mod:`.expressions`' table on the head's vertices). Training
   subject entries carry their skin (age brackets, variant) and tone, so the head skin is the
-  one the face texture's base came from.
+  one the face texture's base came from;
+* ``size_calibration`` in the manifest (format version 3, issue 14): the calibrated size prior
+  (``factor``, ``log_std``) and the uncertainty's scales (``posterior_scale``,
+  ``surface_scale``), fitted leave-one-out on the training subjects at build
+  (:mod:`facesketch.building.size_calibration`); :mod:`.known_size` checks and applies it.
+  A version 3 manifest must carry it as an object (``null`` or a missing entry is refused);
+  version 1 and 2 bundles still open, and any ``size_calibration`` in their manifest is ignored:
+  they reconstruct with the uncorrected prior size, and report.json's ``size_prior`` says so
+  (``"calibrated": false``).
 
 ``build-model`` writes it to ``<model dir>/bundle`` (:mod:`facesketch.building.bundle_writer`); ``package-addon`` puts a copy inside the
 Blender extension, where the add-on finds it with no preference set.
@@ -36,10 +44,14 @@ import json
 import os
 from pathlib import Path
 
+from . import known_size as _known_size
+
 FORMAT = "facesketch.bundle"
-VERSION = 2
-#: Versions this FaceSketch reads: 1 (no head assets: faces only) and 2.
-READ_VERSIONS = (1, 2)
+VERSION = 3
+#: Versions this FaceSketch reads: 1 (no head assets: faces only), 2, and 3 (adds the calibrated
+#: size prior ``size_calibration``, issue 14; versions 1 and 2 get the uncorrected prior size,
+#: and the report's ``size_prior`` says so).
+READ_VERSIONS = (1, 2, 3)
 HEAD_DIR = "head"
 HEAD_FILE = "head/head.npz"
 EXPRESSIONS_FILE = "head/expressions.npz"
@@ -126,6 +138,16 @@ class ModelBundle:
             if not (isinstance(s, dict) and isinstance(s.get("texture"), str)
                     and s["texture"] in files and isinstance(s.get("subject_id"), str)):
                 raise BundleError(f"{manifest}: malformed training subject entry")
+        if version >= 3 and not isinstance(doc.get("size_calibration"), dict):
+            raise BundleError(f"{manifest}: bundle format version {version} lists no "
+                              f"size_calibration (expected an object, got "
+                              f"{doc.get('size_calibration')!r})")
+        if version >= 3:
+            try:
+                _known_size.check_calibration(doc["size_calibration"],
+                                              f"{manifest}: size_calibration")
+            except ValueError as exc:
+                raise BundleError(str(exc)) from None
         return cls(root, doc)
 
     @staticmethod
@@ -136,6 +158,15 @@ class ModelBundle:
         return root / p
 
     # ---- what the runtime reads
+    @property
+    def size_calibration(self) -> dict | None:
+        """The calibrated size prior (``factor``, ``log_std``; known_size.calibrate), or None for
+        a bundle of format version < 3 (an entry in an older manifest is ignored: the format
+        defines it from version 3 on)."""
+        if self.doc.get("version", 1) < 3:
+            return None
+        return self.doc.get("size_calibration")
+
     @property
     def model_file(self) -> Path:
         return self.root / MODEL_FILE

@@ -41,6 +41,7 @@ import numpy as np
 from . import obj as _obj
 from . import images as _images
 from . import options as _options
+from . import safeio as _safeio
 
 MODES = _options.CARTOON_MODE.words     # registered in options.py
 COLORS = _options.CARTOON_COLOR.words
@@ -84,8 +85,7 @@ def texture_beside(path: Path) -> Path | None:
     for m in mtl_names:
         mp = _inside(path.parent, m, path)
         if mp.is_file():
-            if mp.stat().st_size > MAX_MTL_BYTES:
-                raise ValueError(f"{mp}: {mp.stat().st_size} bytes is too large for a material file")
+            _safeio.check_input_file(mp, "material file", MAX_MTL_BYTES)
             for line in mp.read_text(encoding="utf-8", errors="replace").splitlines():
                 if line.strip().startswith("map_Kd "):
                     tex = _inside(path.parent, line.strip().split(None, 1)[1], mp)

@@ -135,6 +135,40 @@ def build_keys(solve, inbetweens=DEFAULT_INBETWEENS, tolerance_mm: float | None 
     return CartoonKeys(x0, d, cors)
 
 
+#: The head's keys (``head_keys``) are refined to this (mm): the head's linear extension carries
+#: the face keys' in-between error (up to 0.3 mm) out to the skull with some gain (up to
+#: 0.38 mm on the bundled CS-faces with the face's nodes alone), and the cavity, eye and teeth
+#: clamps of ``HeadModel.solve`` are not linear; the probes are checks, so a margin is kept.
+HEAD_TOLERANCE_MM = 0.25
+
+
+def head_keys(face_keys: CartoonKeys, face_solve, head_solve,
+              tolerance_mm: float = HEAD_TOLERANCE_MM, probes: int = 4,
+              max_inbetweens: int = 16) -> CartoonKeys:
+    """The slider's keys for a head made from the face (``head_solve``: face #F by 3 mm ->
+    head #H by 3 mm, e.g. ``HeadModel.solve(...).all_vertices``): the basis is the head of
+    x(0), ``Cartoon`` the head of x(1) minus it, correctives at the face keys' in-betweens and
+    more where the head's piecewise linear interpolation misses ``head_solve(face_solve(s))``
+    by more than ``tolerance_mm`` at a probe (``build_keys``). The head solve is affine in the
+    face up to its clamps, but the face keys' in-between error is amplified by the extension,
+    so the head's keys are the true head at their nodes, not the head's map of the face keys.
+    The face solves at the face keys' nodes are taken from ``face_keys`` (not solved again)."""
+    cache = {0.0: face_keys.basis, 1.0: face_keys.basis + face_keys.cartoon}
+    for c in face_keys.correctives:
+        cache[round(c.weight, 12)] = face_keys.basis + c.weight * face_keys.cartoon + c.offset
+    heads = {}
+
+    def solve(s):
+        s = round(float(s), 12)
+        if s not in heads:
+            x = cache.get(s)
+            heads[s] = np.asarray(head_solve(face_solve(s) if x is None else x), np.float64)
+        return heads[s]
+
+    return build_keys(solve, [c.weight for c in face_keys.correctives], tolerance_mm, probes,
+                      max_inbetweens)
+
+
 def interpolation_error(keys: CartoonKeys, solve, weights) -> dict:
     """Largest vertex distance (mm) of the keys' shape from a true solve: {weight: mm}."""
     return {float(s): float(np.linalg.norm(keys.evaluate(s) - np.asarray(solve(s)), axis=1).max())

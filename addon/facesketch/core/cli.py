@@ -278,11 +278,13 @@ def _load(args, settings):
 
     try:
         # A one-shot run decodes only the large parts this request uses (the group's deformation
-        # PCA; the linear baseline's PCA for --method linear); the others are read through and
-        # checked (shapes, finite values) without being kept. The small detector is decoded and
-        # validated too, so a crafted model is refused by every command.
+        # PCA; the linear baseline's PCA for --method linear and for a face's uncertainty,
+        # uncertainty.py); the others are read through and checked (shapes, finite values)
+        # without being kept. The small detector is decoded and validated too, so a crafted
+        # model is refused by every command.
         rec = reconstruct.Reconstructor(args.model, groups=[settings.group],
-                                        vertex_pca=args.method == "linear", detector=True)
+                                        vertex_pca=args.method == "linear" or not args.cartoon,
+                                        detector=True)
     except FileNotFoundError as exc:
         raise CliError(str(exc)) from exc
     cs = [cartoon.load_cs_face(c, rec.triangles, rec.fs) for c in args.cartoon or []] or None
@@ -301,7 +303,7 @@ def cmd_reconstruct(args) -> int:
         landmarks=lf, settings=settings,
         texture_size=None if args.no_texture else args.texture_size,
         cartoon=_cartoon_request(args, cs), output=args.output, iris=args.iris,
-        eyebrows=args.eyebrows)
+        eyebrows=args.eyebrows, uncertainty=not args.no_uncertainty)
     from . import bundle as _bundle
 
     try:
@@ -351,7 +353,7 @@ def cmd_reconstruct_batch(args) -> int:
     rec, cs = _load(args, settings)
     job = batch.Job(settings, None if args.no_texture else args.texture_size,
                     _cartoon_request(args, cs), output=args.output, iris=args.iris,
-                    eyebrows=args.eyebrows)
+                    eyebrows=args.eyebrows, uncertainty=args.uncertainty)
     report = batch.run(rec, job, inputs, out, jobs=args.jobs, progress=not args.quiet)
     for r in report["items"]:
         if r["status"] == "failed":
@@ -512,6 +514,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reconstruct", help="sketch landmarks -> textured 3D face")
     r.add_argument("landmarks", help="landmark file (INTERFACE.md)")
     r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--no-uncertainty", action="store_true",
+                   help="do not write uncertainty.npz (the face's per-vertex std, ~5 ms CPU)")
     _reconstruct_options(r)
     r.set_defaults(func=cmd_reconstruct)
     rb = sub.add_parser("reconstruct-batch",
@@ -521,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", required=True, help="output folder (OUT/<name>/ per input)")
     rb.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
     rb.add_argument("--quiet", action="store_true", help="no progress bar")
+    rb.add_argument("--uncertainty", action="store_true",
+                    help="also write each face's uncertainty.npz (off in a batch: ~5 ms CPU an "
+                         "item)")
     _reconstruct_options(rb)
     rb.set_defaults(func=cmd_reconstruct_batch)
     be = sub.add_parser("bench", help="timing table (medians)")
@@ -543,7 +550,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--detector", action="store_true",
                     help="evaluate the landmark detector on the held-out sketches instead: the "
                          "in-style set and the style-shifted ones (creases, thick, broken, hair, "
-                         "scan), per set and region (renders them with Blender on first use)")
+                         "scan, sketchy, warp), per set and region (renders them with Blender "
+                         "on first use)")
     ev.add_argument("--skin-tones", action="store_true",
                     help="check that every skin-tone swatch sets the skin: the forehead median's "
                          "CIEDE2000 to the swatch for all gender x ethnicity x tone "

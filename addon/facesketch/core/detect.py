@@ -27,6 +27,7 @@ from . import native as _native
 from . import options as _options
 from . import bundle as _bundle
 from . import images as _images
+from . import safeio as _safeio
 
 
 
@@ -87,13 +88,7 @@ class Detector:
         """Landmark document for the sketch at ``image_path`` (raises ValueError on bad input).
         ``initial_size`` (width, height): the image the initial points were placed on, which
         must be this one's size (``initial_source`` names them in the error)."""
-        path = Path(image_path)
-        if path.is_dir():
-            raise ValueError(f"{path}: is a directory, not an image file")
-        if not path.is_file():
-            raise ValueError(f"{path}: no such image file")
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ValueError(f"{path}: {path.stat().st_size} bytes is too large for a sketch")
+        path = _safeio.check_input_file(image_path, "image file", MAX_FILE_BYTES)
         t0 = time.perf_counter()
         try:
             w, h, _ = _images.read_image_size(path)  # the header only: refuse before decoding
@@ -110,6 +105,29 @@ class Detector:
         t["read"] = round(1e3 * (time.perf_counter() - t0) - t["search"], 2)
         t["total"] = round(t["read"] + t["search"], 2)
         return doc
+
+    def search_cost(self, r) -> float:
+        """A result's profile cost: the mean of 1 − fit_weight over its points (profile cost
+        over the training 90th percentile, ink support), as the native multi-start compares."""
+        fw = self.native.fit_weight
+        return 1.0 - float(np.mean([fw(float(c), int(k))
+                                    for c, k in zip(r.point_cost, r.ink_support)]))
+
+    def _template_detect(self, img: np.ndarray, flat: np.ndarray | None, kwargs: dict):
+        """The search from template_start's placement (None without one), on the flattened
+        picture when there is one."""
+        q = template_start(self.native.model, img, flat=flat)
+        pixels = img if flat is None else flat
+        if q is None:
+            return None
+        try:
+            r = self.native.detect(np.ascontiguousarray(pixels, np.float32),
+                                   initial=np.ascontiguousarray(q, float),
+                                   observed=[True] * self.num_landmarks,
+                                   low_confidence_threshold=kwargs["low_confidence_threshold"])
+        except ValueError:
+            return None
+        return r
 
     def detect_pixels(self, img: np.ndarray, name: str, initial: np.ndarray | None = None,
                       observed: np.ndarray | None = None) -> dict:
@@ -130,7 +148,8 @@ class Detector:
         start = "points" if initial is not None else "ink"
         try:
             r = self.native.detect(img, **kwargs)
-            if r.low_confidence and initial is None:
+            low = bool(r.low_confidence)
+            if low and initial is None:
                 # a doubtful result from the ink box: try again on the picture with its paper
                 # flattened (toned paper, shading and scan gradients no longer count as ink,
                 # so the ink box is the drawing's), keep the more confident result
@@ -142,7 +161,18 @@ class Detector:
                     except ValueError:  # e.g. nothing left that reads as ink
                         pass
                 if r2 is not None and r2.confidence > r.confidence + 1e-9:
-                    r, start = r2, "ink (flattened paper)"
+                    r, start, low = r2, "ink (flattened paper)", bool(r2.low_confidence)
+                if low:
+                    # still doubtful: start from where the mean face's contours best match
+                    # the whole picture's ink (hair, a neck or scan noise move the ink box)
+                    # kept when its profile cost is lower by START_MARGIN (confidence, the
+                    # share of inked landmarks on ink, is high anywhere in hair); a further
+                    # guess, it counts as confident only RETRY_MARGIN above the threshold
+                    r3 = self._template_detect(img, flat, kwargs)
+                    if (r3 is not None
+                            and self.search_cost(r3) < self.search_cost(r) - START_MARGIN):
+                        r, start = r3, "whole-image template"
+                        low = bool(r.confidence < LOW_CONFIDENCE + RETRY_MARGIN)
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
         t2 = time.perf_counter()
@@ -156,12 +186,20 @@ class Detector:
                 "detection": {
                     "method": "asm",
                     "confidence": round(float(r.confidence), 4),
-                    "low_confidence": bool(r.low_confidence),
+                    "low_confidence": low,
                     "initialisation": start,
                     "iterations": [int(i) for i in r.iterations],
                     "ink_box": [round(float(v), 1) for v in r.ink_box],
                     "timings_ms": {"read": 0.0, "search": search, "total": search}}}
 
+
+#: A result from a further start (template_start) counts as confident only this far above
+#: LOW_CONFIDENCE (as the native search's alternative ink boxes: more guesses, more chances to
+#: fit stray ink).
+RETRY_MARGIN = 0.15
+#: The template start replaces the result when its search_cost is lower by this much (the native
+#: multi-start's margin between its starts).
+START_MARGIN = 0.03
 
 #: Paper at least this light everywhere counts as white (flatten_paper returns None).
 FLAT_PAPER = 0.97
@@ -255,3 +293,135 @@ def interocular(points: np.ndarray) -> float:
     """Distance between the eye centres (the means of each eye's 8 points)."""
     p = np.asarray(points, float)
     return float(np.linalg.norm(p[0:8].mean(axis=0) - p[8:16].mean(axis=0)))
+
+
+# ------------------------------------------------------------------ a start from the whole image
+#: Side of the coarse ink grid template_start matches on (cells along the longer image side).
+TEMPLATE_GRID = 128
+#: Face sizes tried (the mean shape's larger extent, a share of the longer image side).
+TEMPLATE_SCALES = tuple(float(s) for s in np.geomspace(0.18, 0.95, 14))
+#: A placement's score is its normalised cross-correlation × (its window's share of all the
+#: picture's ink) ** this: a face holds most of a sketch's ink, a small look-alike (the mouth
+#: and chin as a tiny face) little of it.
+TEMPLATE_INK_POWER = 0.5
+
+
+def _blur_cells(a: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur (σ in cells, zero outside) of a small 2-D array: separable shifted sums."""
+    r = max(1, int(np.ceil(3 * sigma)))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    n, m = a.shape
+    p = np.pad(a, r)
+    rows = sum(k[i] * p[i:i + n, :] for i in range(2 * r + 1))
+    return sum(k[i] * rows[:, i:i + m] for i in range(2 * r + 1))
+
+
+_UNSET = object()
+
+
+def ink_grid(img: np.ndarray, grid: int = TEMPLATE_GRID,
+             flat=_UNSET) -> tuple[np.ndarray, float] | None:
+    """(G_y by G_x share of ink pixels per cell, cell side in pixels) of a picture (H x W [x C],
+    0..1), its paper flattened first: a pixel is ink when (paper − luminance) / contrast ≥ 0.35
+    (paper: the median; contrast: to the 0.05 % darkest). Cells with less than 4 % ink (scan
+    noise, grain) count as empty. None for a picture without contrast. ``flat``: what
+    flatten_paper(img) returned when the caller has it already (None: the paper is white)."""
+    if flat is _UNSET:
+        flat = flatten_paper(img)
+    lum = flat if flat is not None else _luminance(img)
+    hist = np.bincount(np.clip(lum[::2, ::2] * 1023, 0, 1023).astype(np.int32).ravel(),
+                       minlength=1024).cumsum()
+    paper = (np.searchsorted(hist, 0.5 * hist[-1]) + 0.5) / 1024
+    contrast = paper - (np.searchsorted(hist, max(1.0, 0.0005 * hist[-1])) + 0.5) / 1024
+    if contrast < 0.1:
+        return None
+    h, w = lum.shape
+    t = max(1, int(np.ceil(max(h, w) / grid)))
+    ny, nx = -(-h // t), -(-w // t)
+    pad = np.zeros((ny * t, nx * t), np.uint8)
+    np.less_equal(lum, paper - 0.35 * contrast, out=pad[:h, :w].view(bool))
+    d = pad.reshape(ny, t, nx, t).sum(axis=(1, 3), dtype=np.int32) / float(t * t)
+    return np.where(d >= 0.04, np.minimum(d, 0.3), 0.0), float(t)
+
+
+def _box_sum(a: np.ndarray, hy: int, hx: int) -> np.ndarray:
+    """Sum of ``a`` over the (2hy+1) x (2hx+1) window centred at every cell (zero outside)."""
+    p = np.pad(a, ((hy + 1, hy), (hx + 1, hx)))
+    c = p.cumsum(0).cumsum(1)
+    n, m = a.shape
+    y1, x1 = slice(2 * hy + 1, 2 * hy + 1 + n), slice(2 * hx + 1, 2 * hx + 1 + m)
+    return c[y1, x1] - c[:n, x1] - c[y1, :m] + c[:n, :m]
+
+
+def _luminance(img: np.ndarray) -> np.ndarray:
+    """H x W luminance of an H x W [x C] picture (0..1; alpha over white)."""
+    a = np.nan_to_num(np.asarray(img, np.float32), nan=1.0)
+    if a.ndim == 2:
+        return a
+    c = a.shape[2]
+    lum = a[..., 0] if c < 3 else 0.2126 * a[..., 0] + 0.7152 * a[..., 1] + 0.0722 * a[..., 2]
+    if c in (2, 4):
+        al = np.clip(a[..., c - 1], 0, 1)
+        lum = al * lum + (1 - al)
+    return lum
+
+
+def template_start(model, img: np.ndarray, flat=_UNSET) -> np.ndarray | None:
+    """Initial points (#L by 2 pixels) from the whole picture, not its ink box (issue 15, item
+    2): the mean shape (in the training pose's rotation) drawn as its contours into a coarse grid,
+    blurred and made zero-mean over its box, is matched to the picture's (blurred) ink grid
+    (ink_grid) at every position and TEMPLATE_SCALES face size; a placement scores its normalised
+    cross-correlation × (its window's share of the ink) ** TEMPLATE_INK_POWER, its box at most a
+    quarter outside the picture; the best placement's points.
+    Hair, a neck or scan noise around the face do not move it the way they move the ink box.
+    None when the picture has no contrast. ``flat``: as for ink_grid."""
+    g = ink_grid(img, flat=flat)
+    if g is None:
+        return None
+    d, cell = g
+    d = _blur_cells(d, 0.8)
+    ny, nx = d.shape
+    nl = int(model.num_landmarks)
+    x = np.asarray(model.shape.mean, float).reshape(nl, 2)
+    th = float(model.pose_rotation)
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    x = x @ rot.T
+    x = x - 0.5 * (x.min(0) + x.max(0))
+    x /= (x.max(0) - x.min(0)).max()
+    nb = np.asarray(model.neighbours, int)
+    fd = np.fft.rfft2(d, s=(2 * ny, 2 * nx))
+    d2 = d * d
+    total = max(float(d.sum()), 1e-9)
+    best = (-np.inf, None)
+    for s in TEMPLATE_SCALES:
+        size = s * max(nx, ny)
+        q = x * size
+        ext = np.ceil(0.5 * (q.max(0) - q.min(0))).astype(int) + 1  # half box (x, y)
+        hx, hy = int(ext[0]), int(ext[1])
+        if 2 * hx + 1 > nx or 2 * hy + 1 > ny:
+            continue
+        tpl = np.zeros((2 * hy + 1, 2 * hx + 1))
+        u = np.linspace(0.0, 1.0, 16)[:, None, None]  # every contour segment i -> next neighbour
+        seg = (1 - u) * q[None] + u * q[nb[:, 1]][None]
+        tpl[np.rint(seg[..., 1]).astype(int) + hy, np.rint(seg[..., 0]).astype(int) + hx] = 1.0
+        tpl = _blur_cells(tpl, 0.8)
+        tpl -= tpl.mean()
+        tn = float(np.linalg.norm(tpl))
+        # correlation at every centre (cy, cx): sum over the window of d * tpl
+        ft = np.fft.rfft2(tpl[::-1, ::-1], s=(2 * ny, 2 * nx))
+        corr = np.fft.irfft2(fd * ft, s=(2 * ny, 2 * nx))[hy:hy + ny, hx:hx + nx]
+        n = tpl.size
+        s1, s2 = _box_sum(d, hy, hx), _box_sum(d2, hy, hx)
+        var = np.maximum(s2 - s1 * s1 / n, 1e-9)
+        ncc = corr / (tn * np.sqrt(var))
+        # the whole face box inside the picture (a margin of a quarter of the box allowed)
+        valid = np.zeros_like(ncc, bool)
+        valid[max(0, hy // 2):ny - hy // 2, max(0, hx // 2):nx - hx // 2] = True
+        ncc = ncc * np.clip(s1 / total, 0.0, 1.0) ** TEMPLATE_INK_POWER
+        ncc = np.where(valid & (s1 > 0), ncc, -np.inf)
+        k = int(np.argmax(ncc))
+        if ncc.flat[k] > best[0]:
+            cy, cx = divmod(k, nx)
+            best = (float(ncc.flat[k]), (q + np.array([cx, cy]) + 0.5) * cell)
+    return best[1]

@@ -14,9 +14,16 @@ teeth/tongue proxies sit in them. Given the reconstructed face X (template order
    the rest of the head by a biharmonic extension (zero at the neck cut) with a C1 term at the
    border (:data:`facesketch.building.head_assets.SEAM_WEIGHT`), so the seam is smooth;
 4. the helper geometry the proxies hang on (helper-l/r-eye, eyelashes, teeth, tongue) follows
-   rigidly (eyes, teeth, tongue: the mean residual around them) or locally (eyelashes).
+   rigidly (eyes, teeth, tongue: the mean residual around them) or locally (eyelashes);
+5. three clamps keep what lies behind the face's openings behind it (on reconstructions whose
+   lips or lids moved more than their rims): the mouth cavity keeps its depth behind the skin
+   in front of it (:meth:`HeadModel._keep_cavity_behind_lips`), each eyeball moves straight
+   back until the skin around its opening is outside it (:meth:`HeadModel._seat_eyes`), and
+   the teeth stay behind the lips (:meth:`HeadModel._keep_teeth_behind_lips`). Their tables
+   are made from the unmorphed head when the model loads (about 0.1 s); together they add
+   about 0.3 ms to a solve.
 
-All of it is linear in X and is precomputed at build time
+Steps 1-4 are linear in X and are precomputed at build time
 (:func:`facesketch.building.head_assets.build_assets`, scipy) as a few
 dense matrices in the model bundle; at run time a head is three matrix products (numpy only).
 
@@ -231,6 +238,8 @@ class HeadModel:
         self.x0_ring = self.x0_face[self.ext_cols]
         self.x0_other = self.x0[self.other]
         self._parts: dict[str, dict] = {}
+        self._mouth = _mouth_rule(self.x0[:nh], a["quads"], a["triangles"], self.face_index,
+                                  a["neck"])
 
     # ---- geometry
     def solve(self, face_vertices: np.ndarray, info: bool = True) -> Head:
@@ -239,7 +248,8 @@ class HeadModel:
 
         The rest is x0 + Q z + E (X_ring - x0_ring) with z = fit_p (X - x0_face): Q is
         ``fit_q_other`` minus the extension of the fitted targets' ring residual (``ext`` times
-        ``fit_q_ring``), folded in when loaded, so a solve is three float32 products."""
+        ``fit_q_ring``), folded in when loaded, so a solve is three float32 products; then the
+        cavity, eye and teeth clamps (module doc, step 5)."""
         t = time.perf_counter()
         X = np.asarray(face_vertices, np.float64)
         if X.shape != (self.n_face, 3) or not np.isfinite(X).all():
@@ -254,6 +264,9 @@ class HeadModel:
         allv = np.empty_like(self.x0)
         allv[self.face_index] = X
         allv[self.other] = other
+        self._keep_cavity_behind_lips(allv)
+        self._seat_eyes(allv)
+        self._keep_teeth_behind_lips(allv)
         a = self.a
         meta = {}
         if info:
@@ -265,6 +278,193 @@ class HeadModel:
                     quads=a["quads"], quad_uv=a["quad_uv"], uv=a["uv"],
                     triangles=a["triangles"], face_index=self.face_index, all_vertices=allv,
                     info=meta)
+
+    def _keep_cavity_behind_lips(self, allv: np.ndarray) -> None:
+        """The mouth cavity kept behind the lips (in place on ``allv``; :func:`_mouth_rule`).
+
+        Each cavity vertex v has an anchor: the point of the face surface straight in front of
+        it (+z) on the unmorphed head, at depth g0 (barycentric on one face triangle). The
+        smooth extension carries the cavity by its rim (the lips' inner edge), which moves far
+        less than the lips' front on thin-lipped faces, so the cavity came through the lips.
+        Here v's depth is kept: dz = min(0, z_anchor(X) - g0 - z_v), then dz = min(dz, K dz)
+        with K a normalised Gaussian (:data:`MOUTH_SMOOTH_MM`) over the cavity, so the
+        vertices next to a pushed one go back with it (no crease). Only z changes; the rim
+        (face) does not move. About 0.05 ms."""
+        m = self._mouth
+        if m is None:
+            return
+        verts, tri, bary, g0, anchored, K = m
+        za = np.einsum("ak,ak->a", allv[tri, 2], bary)
+        dz = np.zeros(len(verts))
+        dz[anchored] = np.minimum(0.0, za - g0 - allv[verts[anchored], 2])
+        nz = np.flatnonzero(dz)
+        if len(nz):
+            np.minimum(dz, K[:, nz] @ dz[nz], out=dz)
+            allv[verts, 2] += dz
+
+    def _eye_rule(self):
+        """Per eye (+x, -x): the helper rows (into ``all_vertices``) the eyeball hangs on, the
+        eyeball's rows in the eyes proxy, and the skin vertices around its opening (face
+        vertices :data:`EYE_SKIN_RINGS` rings out from the socket's rim). None when the
+        bundle has no eyes proxy or no sockets (the eyes are then left where they hang)."""
+        if "_eyes" not in self.__dict__:
+            self._eyes = None
+            try:
+                ref = self.part_assets(PROXIES["eyes"][0])["ref"]
+            except (HeadAssetsMissing, BundleError):
+                return None
+            nh = self.n_head
+            q = self.a["quads"]
+            e = np.concatenate([q[:, [0, 1]], q[:, [1, 2]], q[:, [2, 3]], q[:, [3, 0]]])
+            is_face = np.zeros(nh, bool)
+            is_face[self.face_index] = True
+            lab = _components(nh, e[(~is_face[e]).all(axis=1)])
+            outer = np.bincount(lab[self.a["neck"]]).argmax()
+            x0 = self.x0[:nh]
+            side_of_vertex = np.sign(self.x0[ref[:, 0], 0])
+            pa = self.part_assets(PROXIES["eyes"][0])
+            wts, off = pa["weights"], pa["offsets_mm"]
+            ev0 = np.einsum("nk,nkd->nd", wts, self.x0[ref]) + off
+            rules = []
+            for side in (1.0, -1.0):
+                socket = ~is_face & (lab != outer) & (np.sign(x0[:, 0]) == side) & (x0[:, 1] > 0)
+                if not socket.any():
+                    return None
+                ring = socket.copy()
+                dist = np.full(nh, -1)
+                for k in range(max(EYE_SKIN_RINGS) + 1):
+                    grow = np.zeros(nh, bool)
+                    grow[e[ring[e[:, 0]], 1]] = True
+                    grow[e[ring[e[:, 1]], 0]] = True
+                    new = grow & is_face & ~ring
+                    dist[new] = k
+                    ring |= new
+                rows = np.flatnonzero(side_of_vertex == side)
+                helpers = np.unique(ref[rows])
+                skin = np.flatnonzero(np.isin(dist, EYE_SKIN_RINGS))
+                # the eyeball's support along the skin's directions is reached on a few of its
+                # vertices: those among the EYE_SUPPORT_K furthest along each direction (from
+                # the helpers' centroid, on the unmorphed head) are the ones checked
+                e0 = ev0[rows]
+                c0 = 0.5 * (e0.min(axis=0) + e0.max(axis=0))     # the eyeball's box centre
+                u0 = x0[skin] - c0
+                u0 /= np.linalg.norm(u0, axis=1, keepdims=True)
+                proj = (ev0[rows] - c0) @ u0.T
+                top = np.argsort(-proj, axis=0, kind="stable")[:EYE_SUPPORT_K].ravel()
+                cand = np.unique(top)                            # into rows
+                flat = (3 * ref[rows][:, :, None] + np.arange(3)).reshape(len(rows), -1)
+                rules.append((helpers, flat, wts[rows], off[rows], skin, cand))
+            sl, n = [], np.zeros(3, int)
+            for r in rules:               # both eyes' arrays stacked, with each one's slices
+                m = (len(r[0]), len(r[1]), len(r[4]))
+                sl.append(tuple(slice(n[k], n[k] + m[k]) for k in range(3)))
+                n += m
+            self._eyes = tuple(np.concatenate([r[k] for r in rules]) for k in (0, 1, 2, 3, 4)) \
+                + (sl, [r[5] for r in rules], _eye_batch(rules, sl))
+        return self._eyes
+
+    def _seat_eyes(self, allv: np.ndarray) -> None:
+        """Each eyeball moved straight back (-z, rigidly) just far enough that the skin around
+        its opening stays outside it (in place on ``allv``'s eye helpers).
+
+        The eyeballs hang on helpers that follow the mean residual around them, while the
+        lids follow the face: on reconstructions the eyeballs came through the skin at the
+        eye corners (and through the closed lid of eyeBlink). For skin vertex s (the
+        :data:`EYE_SKIN_RINGS` rings around the opening; the lid margin itself rests on the
+        eye) at w = s - c from the eyeball's centre c (its bounding box's), u = w / |w|,
+        the eyeball's extent along u is its support h(u) = max_i (e_i - c) . u (over the
+        vertices :meth:`_eye_rule` keeps, those that reach it); s is outside the
+        (convex) eyeball once |w + t e_z| >= h(u) + :data:`EYE_MARGIN_MM`, i.e. for t at
+        least -w_z + sqrt(w_z^2 - |w|^2 + R^2). The eye moves by the largest of these (a
+        negative one brings it forward, so it stays against the lids and fills the
+        opening). About 0.05 ms for both eyes."""
+        rules = self._eye_rule()
+        if rules is None:
+            return
+        helpers, flat, wts, off, skin, sl, cands, batch = rules
+        E = np.einsum("nk,nkd->nd", wts, np.take(allv.reshape(-1), flat).reshape(-1, 3, 3))
+        E += off
+        if batch is not None:  # both eyes in one pass (same counts): ~3x fewer numpy calls
+            ne, cand_rows, skin2, h_eye = batch
+            Et = np.ascontiguousarray(E.T).reshape(3, 2, ne)  # contiguous: 20x faster min
+            c = 0.5 * (Et.min(axis=2) + Et.max(axis=2)).T                 # 2 x 3
+            w = allv[skin2] - c[:, None, :]                               # 2 x S x 3
+            d2 = np.einsum("eij,eij->ei", w, w)
+            u = w / np.sqrt(np.maximum(d2, 1e-18))[:, :, None]
+            ec = E[cand_rows] - c[:, None, :]                             # 2 x C x 3
+            R = np.matmul(ec, u.transpose(0, 2, 1)).max(axis=1) + EYE_MARGIN_MM
+            disc = w[:, :, 2] ** 2 - d2 + R * R
+            ok = disc >= 0.0
+            t = np.where(ok, np.sqrt(np.where(ok, disc, 0.0)) - w[:, :, 2], -np.inf).max(axis=1)
+            t[~ok.any(axis=1)] = 0.0
+            allv[helpers, 2] -= t[h_eye]
+            return
+        for (hs, es, ss), cand in zip(sl, cands):  # per eye: its helpers', vertices', skin's
+            Ee = E[es]
+            c = 0.5 * (Ee.min(axis=0) + Ee.max(axis=0))
+            w = allv[skin[ss]] - c
+            d2 = np.einsum("ij,ij->i", w, w)
+            u = w / np.sqrt(np.maximum(d2, 1e-18))[:, None]
+            R = ((Ee[cand] - c) @ u.T).max(axis=0) + EYE_MARGIN_MM
+            disc = w[:, 2] ** 2 - d2 + R * R
+            ok = disc >= 0.0
+            if ok.any():
+                allv[helpers[hs], 2] -= float((np.sqrt(disc[ok]) - w[ok, 2]).max())
+
+    def _teeth_rule(self):
+        """Per rigid piece of the teeth proxy (upper, lower: the helper groups its vertices
+        hang on): the helper rows, and for the :data:`TEETH_ANCHORS` teeth vertices with
+        the least skin in front of them on the unmorphed head, their flat reference indices
+        and weights (the proxy rule), the face triangle straight in front (+z) and the
+        barycentrics there. None without a teeth proxy."""
+        if "_teeth" not in self.__dict__:
+            self._teeth = None
+            try:
+                a = self.part_assets(PROXIES["teeth"][0])
+            except (HeadAssetsMissing, BundleError):
+                return None
+            ref, w = a["ref"], a["weights"]
+            used = np.unique(ref[w != 0])
+            edges = np.concatenate([ref[:, [0, 1]], ref[:, [1, 2]]])
+            lab = _components(len(self.x0), edges)
+            v = np.einsum("nk,nkd->nd", w, self.x0[ref]) + a["offsets_mm"]
+            tri, bary, gap = _anchors_in_front(self.x0[:self.n_head], self.a["triangles"],
+                                               self.face_index, v)
+            pieces = []
+            for c in np.unique(lab[used]):
+                helpers = used[lab[used] == c]
+                rows = np.flatnonzero((lab[ref[:, 0]] == c) & (tri[:, 0] >= 0))
+                rows = rows[np.argsort(gap[rows], kind="stable")[:TEETH_ANCHORS]]
+                flat = (3 * ref[rows][:, :, None] + np.arange(3)).reshape(len(rows), -1)
+                pieces.append((helpers, flat, w[rows], a["offsets_mm"][rows], tri[rows],
+                               bary[rows]))
+            self._teeth = pieces
+            self._teeth_batch = _teeth_batch(pieces) if pieces else None
+        return self._teeth
+
+    def _keep_teeth_behind_lips(self, allv: np.ndarray) -> None:
+        """Each rigid piece of the teeth moved straight back (-z) just far enough that its
+        anchored vertices stay :data:`TEETH_MARGIN_MM` behind the face surface in front of
+        them (in place on ``allv``'s teeth helpers; a piece already behind is not moved)."""
+        pieces = self._teeth_rule()
+        if not pieces:
+            return
+        b = self.__dict__.get("_teeth_batch")
+        if b is not None and b[0] is pieces:  # all the pieces in one pass
+            _p, flat_z, w, off_z, tri_z, bary, starts, helpers, piece = b
+            av = allv.reshape(-1)
+            z = np.einsum("nk,nk->n", w, np.take(av, flat_z)) + off_z
+            za = np.einsum("nk,nk->n", np.take(av, tri_z), bary)
+            t = np.maximum.reduceat(z - za, starts) + TEETH_MARGIN_MM
+            np.maximum(t, 0.0, out=t)
+            allv[helpers, 2] -= t[piece]
+            return
+        for helpers, flat, w, off, tri, bary in pieces:
+            z = np.einsum("nk,nk->n", w, np.take(allv.reshape(-1), flat)[:, 2::3]) + off[:, 2]
+            za = np.einsum("nk,nk->n", allv[tri, 2], bary)
+            t = float((z - za).max()) + TEETH_MARGIN_MM
+            if t > 0.0:
+                allv[helpers, 2] -= t
 
     # ---- parts
     def part_assets(self, name: str) -> dict:
@@ -423,6 +623,146 @@ class HeadModel:
         return {"outer_max_deg": float(d[outer].max()), "outer_mean_deg": float(d[outer].mean()),
                 "rims_max_deg": float(d[~outer].max()) if (~outer).any() else 0.0,
                 "outer_raw_max_deg": float(raw[outer].max())}
+
+
+#: The skin around an eye opening that must stay outside the eyeball (face rings counted from
+#: the socket's rim, 0 being the lid margin, which rests on the eye) and its clearance (mm).
+EYE_SKIN_RINGS = (1, 2, 3, 4)
+EYE_MARGIN_MM = 0.2
+#: Eyeball vertices kept per skin direction for its support (see HeadModel._eye_rule).
+EYE_SUPPORT_K = 6
+#: The teeth: how many of their vertices (those with the least skin in front on the unmorphed
+#: head) are checked, and how far (mm) behind the skin they are kept.
+TEETH_ANCHORS = 300
+TEETH_MARGIN_MM = 0.5
+#: Width (mm) of the Gaussian that spreads the mouth cavity's push-back over its neighbours.
+MOUTH_SMOOTH_MM = 5.0
+
+
+def _eye_batch(rules, sl):
+    """``_seat_eyes``' tables for both eyes in one pass, when the two eyes have as many
+    eyeball vertices, skin vertices and support candidates and disjoint helpers (the bundled
+    HighPolyEyes): (vertices per eye, 2 x C rows of the candidates into the stacked eyeball
+    vertices, 2 x S skin vertices, the eye (0, 1) of each helper); else None (per-eye loop)."""
+    if len(rules) != 2:
+        return None
+    ne = {s[1].stop - s[1].start for s in sl}
+    ns = {len(r[4]) for r in rules}
+    nc = {len(r[5]) for r in rules}
+    if len(ne) != 1 or len(ns) != 1 or len(nc) != 1 or \
+            np.intersect1d(rules[0][0], rules[1][0]).size or sl[0][1].start != 0 \
+            or sl[1][1].start != sl[0][1].stop:
+        return None
+    ne = ne.pop()
+    cand_rows = np.stack([r[5] + k * ne for k, r in enumerate(rules)])
+    skin2 = np.stack([r[4] for r in rules])
+    h_eye = np.concatenate([np.full(len(r[0]), k) for k, r in enumerate(rules)])
+    return ne, cand_rows, skin2, h_eye
+
+
+def _teeth_batch(pieces):
+    """``_keep_teeth_behind_lips``' tables for all the pieces at once: the flat z indices of the
+    anchors' references and of their face triangles' corners (into ``all_vertices.ravel()``),
+    weights, z offsets, barycentrics, each piece's first row, every piece's helpers and the
+    piece of each; None when a piece has no anchor or the pieces share a helper."""
+    if any(len(p[1]) == 0 for p in pieces):
+        return None
+    helpers = np.concatenate([p[0] for p in pieces])
+    if len(np.unique(helpers)) != len(helpers):
+        return None
+    cat = lambda k: np.concatenate([p[k] for p in pieces])  # noqa: E731
+    starts = np.cumsum([0] + [len(p[1]) for p in pieces[:-1]])
+    piece = np.concatenate([np.full(len(p[0]), k) for k, p in enumerate(pieces)])
+    return (pieces, np.ascontiguousarray(cat(1)[:, 2::3]), cat(2), cat(3)[:, 2].copy(),
+            3 * cat(4) + 2, cat(5), starts, helpers, piece)
+
+
+def _components(n: int, edges: np.ndarray) -> np.ndarray:
+    """Connected-component labels (the smallest vertex index of each) of a graph, numpy only."""
+    lab = np.arange(n)
+    while True:
+        m = np.minimum(lab[edges[:, 0]], lab[edges[:, 1]])
+        new = lab.copy()
+        np.minimum.at(new, edges[:, 0], m)
+        np.minimum.at(new, edges[:, 1], m)
+        new = new[new]
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
+
+
+def _mouth_rule(x0: np.ndarray, quads: np.ndarray, triangles: np.ndarray,
+                face_index: np.ndarray, neck: np.ndarray):
+    """The mouth cavity's anchors for :meth:`HeadModel._keep_cavity_behind_lips`, from the
+    unmorphed head (x0: #H by 3 mm): the cavity is the lowest pocket (a piece of the head
+    outside the face not joined to the neck); for each of its vertices, the first face
+    triangle straight in front (+z) and the barycentric coordinates and depth there.
+    Returns (cavity vertices #C, anchor triangles' vertices #A by 3, barycentrics #A by 3,
+    depths #A, which cavity rows are anchored #C bool, K #C by #C) or None (no cavity)."""
+    nh = len(x0)
+    is_face = np.zeros(nh, bool)
+    is_face[face_index] = True
+    e = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]])
+    e = e[(~is_face[e]).all(axis=1)]
+    lab = _components(nh, e)
+    outer = np.bincount(lab[neck]).argmax()
+    ids = [c for c in np.unique(lab[~is_face]) if c != outer]
+    if not ids:
+        return None
+    mouth_c = min(ids, key=lambda c: x0[(lab == c) & ~is_face, 1].mean())
+    verts = np.flatnonzero((lab == mouth_c) & ~is_face)
+    tri, bary, g0 = _anchors_in_front(x0, triangles, face_index, x0[verts])
+    anchored = tri[:, 0] >= 0
+    d = np.linalg.norm(x0[verts][:, None] - x0[verts][None], axis=2)
+    K = np.exp(-(d / MOUTH_SMOOTH_MM) ** 2)
+    K /= K.sum(axis=1, keepdims=True)
+    return verts, tri[anchored], bary[anchored], g0[anchored], anchored, K
+
+
+def _anchors_in_front(x0: np.ndarray, triangles: np.ndarray, face_index: np.ndarray,
+                      points: np.ndarray):
+    """For each point, the first face triangle straight in front of it (+z) on the head x0:
+    (triangle vertices #P by 3, -1 where none; barycentrics #P by 3; depth #P, inf where
+    none)."""
+    is_face = np.zeros(len(x0), bool)
+    is_face[face_index] = True
+    ft = triangles[is_face[triangles].all(axis=1)]
+    a, b, c = x0[ft[:, 0]], x0[ft[:, 1]], x0[ft[:, 2]]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    v0, v1 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
+    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    n = len(points)
+    tri, bary, gap = -np.ones((n, 3), np.intp), np.zeros((n, 3)), np.full(n, np.inf)
+    pts = np.asarray(points, np.float64)
+    pmin, pmax = pts.min(axis=0), pts.max(axis=0)
+    keep = ((np.abs(den) > 1e-12) & (lo[:, 0] <= pmax[0]) & (hi[:, 0] >= pmin[0])
+            & (lo[:, 1] <= pmax[1]) & (hi[:, 1] >= pmin[1]) & (hi[:, 2] > pmin[2]))
+    ft, a, b, c, v0, v1, den = ft[keep], a[keep], b[keep], c[keep], v0[keep], v1[keep], den[keep]
+    lo, hi = lo[keep], hi[keep]
+    for i0 in range(0, n, 64):                 # 64 points by all face triangles at a time
+        p = pts[i0:i0 + 64, None, :]
+        box = ((lo[None, :, 0] <= p[..., 0]) & (hi[None, :, 0] >= p[..., 0])
+               & (lo[None, :, 1] <= p[..., 1]) & (hi[None, :, 1] >= p[..., 1])
+               & (hi[None, :, 2] > p[..., 2]))
+        pi, ti = np.nonzero(box)
+        if not len(pi):
+            continue
+        q = pts[i0 + pi]
+        w2 = q[:, :2] - a[ti, :2]
+        u = (w2[:, 0] * v1[ti, 1] - v1[ti, 0] * w2[:, 1]) / den[ti]
+        w = (v0[ti, 0] * w2[:, 1] - w2[:, 0] * v0[ti, 1]) / den[ti]
+        z = a[ti, 2] * (1 - u - w) + b[ti, 2] * u + c[ti, 2] * w
+        ok = (u >= 0) & (w >= 0) & (u + w <= 1) & (z > q[:, 2])
+        pi, ti, u, w, z = pi[ok], ti[ok], u[ok], w[ok], z[ok]
+        order = np.lexsort((z, pi))                # per point, the nearest hit first
+        pi, ti, u, w, z = pi[order], ti[order], u[order], w[order], z[order]
+        first = np.r_[True, pi[1:] != pi[:-1]]
+        r = i0 + pi[first]
+        tri[r] = ft[ti[first]]
+        bary[r] = np.column_stack([1 - u[first] - w[first], u[first], w[first]])
+        gap[r] = z[first] - pts[r, 2]
+    return tri, bary, gap
 
 
 def head_obj_text(head: Head, mtl_name: str | None, material: str = "facesketch_head") -> str:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import safeio as _safeio
+
 FORMAT = "facesketch.landmarks"
 VERSION = 1
 NUM_LANDMARKS = 83
@@ -201,12 +203,7 @@ MAX_FILE_BYTES = 4 * 1024 * 1024
 
 def read(path: os.PathLike | str) -> LandmarkFile:
     """Read and validate a landmark file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such landmark file")
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise ValueError(f"{path}: {path.stat().st_size} bytes is too large for a landmark file "
-                         f"(at most {MAX_FILE_BYTES})")
+    path = _safeio.check_input_file(path, "landmark file", MAX_FILE_BYTES)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:

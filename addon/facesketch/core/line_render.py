@@ -106,35 +106,45 @@ def render_front(vertices: np.ndarray, triangles: np.ndarray, view: FrontView,
     bary = np.asarray(raster.barycentric, np.float64)
     fn = _nr.tri_normals(v, f)
     fg = tri >= 0
-    t = np.maximum(tri, 0)
-    depth = np.where(fg, np.einsum("hwj,hwj->hw", bary, v[f[t], 2]), -np.inf)
-    nz = np.where(fg, fn[t, 2], 0.0)
     if keep is not None:
-        fg &= np.asarray(keep, bool)[t]
+        fg &= np.asarray(keep, bool)[np.maximum(tri, 0)]
         tri = np.where(fg, tri, -1)
-        depth = np.where(fg, depth, -np.inf)
-    front = fg & (nz > 0.0)
+    # the per-pixel values only where a kept triangle is visible (the rest is paper)
+    sel = np.flatnonzero(fg)
+    ts = tri.ravel()[sel]
+    bs = bary.reshape(-1, 3)[sel]
+
+    def image(vals, fill, dtype=np.float64):
+        out = np.full((n * n,) + vals.shape[1:], fill, dtype)
+        out[sel] = vals
+        return out.reshape((n, n) + vals.shape[1:])
+
+    depth = image(np.einsum("nj,nj->n", bs, v[f[ts], 2]), -np.inf)
+    fnt = fn[ts]
+    front = image(fnt[:, 2] > 0.0, False, bool)
     pix_mm = 1.0 / view.scale
     # slope of the visible surface (mm of depth per pixel), capped for grazing triangles
-    nzc = np.maximum(np.abs(nz), 0.05)
-    slope = np.where(fg, np.hypot(fn[t, 0], fn[t, 1]) / nzc * pix_mm, 0.0)
+    slope = image(np.hypot(fnt[:, 0], fnt[:, 1]) / np.maximum(np.abs(fnt[:, 2]), 0.05) * pix_mm,
+                  0.0)
     ink = np.zeros((n, n), bool)
-    nrm = np.where(fg[..., None], fn[t], 0.0)
+    nrm = image(fnt, 0.0)
     cos_crease = np.cos(np.radians(crease_deg))
     lum = None
     if texture is not None and corner_uv is not None:
         tex = np.asarray(texture, np.float32)
         cuv = np.asarray(corner_uv, np.float64)
-        uvp = np.einsum("hwj,hwjc->hwc", bary, cuv[t])
+        uvp = np.einsum("nj,njc->nc", bs, cuv[ts])
         th, tw = tex.shape[:2]
-        xs = np.clip((uvp[..., 0] % 1.0) * tw, 0, tw - 1).astype(np.int64)
-        ys = np.clip((1.0 - uvp[..., 1] % 1.0) * th, 0, th - 1).astype(np.int64)
+        xs = np.clip((uvp[:, 0] % 1.0) * tw, 0, tw - 1).astype(np.int64)
+        ys = np.clip((1.0 - uvp[:, 1] % 1.0) * th, 0, th - 1).astype(np.int64)
         rgb = tex[ys, xs]
-        lum = np.where(fg, rgb @ np.asarray([0.299, 0.587, 0.114], np.float32), 1.0)
+        lum = image(rgb @ np.asarray([0.299, 0.587, 0.114], np.float32), 1.0, np.float32)
     lum_pairs = _neighbour_pairs(lum) if lum is not None else (None, None)
-    for (a, b), (fa, fb), (da, db), (sa, sb), (na, nb), (ta, tb), lp in zip(
+    dz = np.nan_to_num(depth, neginf=-1e30)
+    for (a, b), (fa, fb), (da, db), (sa, sb), (na, nb), (ta, tb), lp, (za, zb) in zip(
             _neighbour_pairs(ink), _neighbour_pairs(front), _neighbour_pairs(depth),
-            _neighbour_pairs(slope), _neighbour_pairs(nrm), _neighbour_pairs(tri), lum_pairs):
+            _neighbour_pairs(slope), _neighbour_pairs(nrm), _neighbour_pairs(tri), lum_pairs,
+            _neighbour_pairs(dz)):
         edge = fa != fb  # silhouette or front/back boundary
         both = fa & fb
         with np.errstate(invalid="ignore"):
@@ -144,7 +154,7 @@ def render_front(vertices: np.ndarray, triangles: np.ndarray, view: FrontView,
         if lp is not None:
             edge |= both & (np.abs(lp[0] - lp[1]) > 0.18)
         # ink on the nearer pixel of the pair
-        near_a = np.nan_to_num(da, neginf=-1e30) >= np.nan_to_num(db, neginf=-1e30)
+        near_a = za >= zb
         a |= edge & near_a
         b |= edge & ~near_a
     # thicken to about line_px and smooth

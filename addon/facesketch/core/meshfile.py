@@ -28,6 +28,7 @@ import numpy as np
 
 from . import images as _images
 from . import obj as _obj
+from . import safeio as _safeio
 
 #: Largest mesh file read (bytes) and the most vertices a character may have.
 MAX_FILE_BYTES = 256 * 1024 * 1024
@@ -48,12 +49,7 @@ class CharacterMesh:
 
 def load_mesh(path: os.PathLike | str) -> CharacterMesh:
     """Read an OBJ, .gltf or .glb mesh; ValueError naming the file and the problem."""
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"{p}: no such mesh file")
-    if p.stat().st_size > MAX_FILE_BYTES:
-        raise ValueError(f"{p}: {p.stat().st_size} bytes is too large for a character mesh "
-                         f"(at most {MAX_FILE_BYTES})")
+    p = _safeio.check_input_file(path, "mesh file", MAX_FILE_BYTES)
     suffix = p.suffix.lower()
     if suffix == ".obj":
         return _load_obj(p)
@@ -85,8 +81,7 @@ def _load_obj(p: Path) -> CharacterMesh:
         mp = _inside(p.parent, name, p)
         if not mp.is_file():
             continue
-        if mp.stat().st_size > MAX_MTL_BYTES:
-            raise ValueError(f"{mp}: {mp.stat().st_size} bytes is too large for a material file")
+        _safeio.check_input_file(mp, "material file", MAX_MTL_BYTES)
         seen = 0
         for line in mp.read_text(encoding="utf-8", errors="replace").splitlines():
             parts = line.split()

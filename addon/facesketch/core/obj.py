@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import safeio as _safeio
+
 
 class _TooMany(Exception):
     pass
@@ -107,11 +109,7 @@ def _parse_obj(path: Path, max_vertices: int | None):
     """The OBJ's vertices (#V by 3), UVs (#T by 2), triangles (#F by 3, polygons fanned),
     triangle UV indices (#F by 3, -1 where a corner has none) and ``mtllib`` names, validated
     (see read_obj)."""
-    if not path.is_file():
-        raise ValueError(f"{path}: no such OBJ file")
-    size = path.stat().st_size
-    if size > MAX_OBJ_BYTES:
-        raise ValueError(f"{path}: {size} bytes is too large for a face mesh (at most {MAX_OBJ_BYTES})")
+    _safeio.check_input_file(path, "OBJ file", MAX_OBJ_BYTES)
     with open(path, "rb") as fh:
         head = fh.read(4096)
     if b"\0" in head:  # OBJ is text: an image, a .blend or any binary file is refused by name

@@ -19,6 +19,7 @@ from . import native as _native
 from . import bundle as _bundle
 from . import options as _options
 from . import known_size as _known_size
+from . import surfaces as _surfaces
 
 #: The option words (registered in options.py).
 GENDERS = _options.GENDER.words
@@ -44,7 +45,7 @@ class Settings:
     def validate(self) -> None:
         for opt, v in ((_options.IPD_MM, self.ipd_mm), (_options.FACE_WIDTH_MM, self.face_width_mm)):
             if v is not None:
-                opt.check(v)
+                _known_size.check_size(opt, v)  # names the setting and its range
         _options.GENDER.check(self.gender)
         _options.ETHNICITY.check(self.ethnicity)
         _options.METHOD.check(self.method)
@@ -65,6 +66,8 @@ class Result:
     vertices: np.ndarray       # #V by 3 mm
     report: dict = field(default_factory=dict)
     timings_ms: dict = field(default_factory=dict)
+    estimate: object = None    # the native LandmarkEstimate (uncertainty.py)
+    size_scale: float = 1.0    # k: the known-size or calibrated size factor applied
 
 
 class Reconstructor:
@@ -99,6 +102,8 @@ class Reconstructor:
         self._examples: dict[str, object] = {}
         self._landmark_means: dict[str, np.ndarray] = {}
         self._groups = {d_.group: d_ for d_ in m.deformation}
+        #: The method ``auto`` runs for this model (surfaces.auto_method), chosen once here.
+        self.auto_method = _surfaces.auto_method(self)
         self.load_ms = (time.perf_counter() - t0) * 1000.0
 
     # ---- 3D landmarks (section 5)
@@ -131,13 +136,18 @@ class Reconstructor:
         """:meth:`landmarks3d` with the user's known size applied (:mod:`.known_size`): the
         estimate, its landmarks (#83 by 3 mm), the camera centre (3, mm, moved with the scale),
         the scale factor k (1 without a known size; a parallel scale becomes scale / k) and the
-        report's ``known_size`` entry (None without a known size)."""
+        report's ``known_size`` entry (None without a known size). Without a known size the
+        bundle's calibrated size prior scales the landmarks instead (known_size.calibrate; k is
+        its factor, 1 for a bundle without one). The factor was fitted for a perspective camera,
+        so a parallel projection gets none (k = 1; known_size.prior_entry says so)."""
         est = self.landmarks3d(lf, settings.projection, settings)
         lm3, k, m, size_info = _known_size.apply(np.asarray(est.landmarks),
                                                  list(self.model.landmark_names),
                                                  settings.ipd_mm, settings.face_width_mm)
+        if size_info is None and (settings.projection or lf.projection) != "parallel":
+            lm3, k, m, _prior = _known_size.calibrate(lm3, self.bundle.size_calibration)
         centre = np.asarray(est.camera_centre)
-        if size_info is not None:
+        if size_info is not None or k != 1.0:
             centre = m + k * (centre - m)
         return est, lm3, centre, k, size_info
 
@@ -219,7 +229,10 @@ class Reconstructor:
         }
         if size_info is not None:
             report["known_size"] = size_info
-        return Result(landmarks3d=lm3, vertices=verts, report=report, timings_ms=timings)
+        else:
+            report["size_prior"] = _known_size.prior_entry(self.bundle.size_calibration, projection)
+        return Result(landmarks3d=lm3, vertices=verts, report=report, timings_ms=timings,
+                      estimate=est, size_scale=k)
 
 
 def landmarks3d_json(lm3: np.ndarray, names: list[str], observed: np.ndarray) -> dict:

@@ -1,5 +1,6 @@
-"""Writing outputs safely: atomic, concurrent-safe, never over an input, one-line errors naming
-the path (bpy-free). The one place the command line's writes go through."""
+"""Checking the files read (existence and size, before parsing) and writing outputs safely:
+atomic, concurrent-safe, never over an input, one-line errors naming the path (bpy-free). The one
+place the command line's writes go through."""
 
 from __future__ import annotations
 
@@ -8,6 +9,22 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+
+
+def check_input_file(path: os.PathLike | str, what: str, max_bytes: int) -> Path:
+    """``path`` as a Path once it is a regular file of at most ``max_bytes`` bytes; else a
+    ValueError naming the path and ``what`` it should be ("mesh file", "landmark file", ...). The
+    one size-and-existence check of the files the runtime reads, made before anything is parsed."""
+    p = Path(path)
+    a = "an" if what[:1].lower() in "aeiou" else "a"
+    if p.is_dir():
+        raise ValueError(f"{p}: is a directory, not {a} {what}")
+    if not p.is_file():
+        raise ValueError(f"{p}: no such {what}")
+    size = p.stat().st_size
+    if size > max_bytes:
+        raise ValueError(f"{p}: {size} bytes is too large for {a} {what} (at most {max_bytes})")
+    return p
 
 
 class OutputError(OSError):

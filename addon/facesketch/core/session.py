@@ -1,7 +1,9 @@
 """The add-on's per-session cache (bpy-free): the model is loaded once per Blender session and
 kept with its prepared solvers and texture synthesizers; the landmark metadata and the bundled
-CS-faces are read once. ``TextureJob`` runs a texture rebuild in a background thread (numpy and
-the native core, which releases the GIL; never bpy), so the add-on's UI is not blocked.
+CS-faces are read once. Solving is the pipeline's stages (``pipeline.geometry``,
+``pipeline.texture``): ``Session.solve`` only remembers the face's last geometry.
+``TextureJob`` runs a texture rebuild in a background thread (numpy and the native core, which
+releases the GIL; never bpy), so the add-on's UI is not blocked.
 """
 
 from __future__ import annotations
@@ -9,23 +11,13 @@ from __future__ import annotations
 import json
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import blender_logic as bl
-from . import landmark_file as _lf
 from . import landmarks83 as _l83
 from .paths import project_data_dir
-
-
-@dataclass
-class Solve:
-    landmarks3d: np.ndarray
-    vertices: np.ndarray
-    timings_ms: dict = field(default_factory=dict)
-    info: dict = field(default_factory=dict)
 
 
 class TextureJob:
@@ -101,7 +93,7 @@ class Session:
         self._entries = None
         self._det = None
         self._det_model = None
-        self.last_solve: Solve | None = None
+        self.last_solve = None  # pipeline.Geometry: the face's last solve
         self.throttle = bl.Throttle()
         self.tracker = bl.MoveTracker()
         self.timings: list[float] = []
@@ -204,31 +196,17 @@ class Session:
         self.last_solve = None
 
     # ---- solving
-    def solve(self, rec, lf: _lf.LandmarkFile, settings, cartoon=None) -> Solve:
-        """Landmarks -> 3D landmarks -> surface (and the cartoon surface when ``cartoon`` is
-        (CsFace, mode, weight), or ([(CsFace, weight), ...], mode, None) for several)."""
-        from . import cartoon as _cartoon
+    def solve(self, rec, request, human=None):
+        """``pipeline.geometry(rec, request, human)`` (the pipeline's geometry stage: 3D
+        landmarks, surface, and the cartoon surface when ``request.cartoon``), remembered as
+        ``last_solve`` (the face's: what live update, the texture job and the head start from)
+        when the request has no cartoon. Bad input raises ValueError."""
+        from . import pipeline
 
-        t0 = time.perf_counter()
-        est, lm3, _centre, _k, _size = rec.sized_landmarks3d(lf, settings)
-        t1 = time.perf_counter()
-        verts, info = rec.surface(lm3, settings.method, settings)
-        t2 = time.perf_counter()
-        timings = {"landmarks3d": (t1 - t0) * 1e3, "surface": (t2 - t1) * 1e3}
-        info = {"surface": info, "iterations": est.iterations,
-                "reprojection_rms_px": float(est.reprojection_rms_px)}
-        if cartoon is not None:
-            cs, mode, weight = cartoon
-            if isinstance(cs, (list, tuple)):  # several CS-faces: (CsFace, weight) pairs
-                verts, cinfo = _cartoon.blend_surface(rec, cs, lm3, mode, settings)
-            else:
-                verts, cinfo = _cartoon.cartoon_surface(rec, cs, lm3, mode, weight, settings)
-            info["cartoon"] = cinfo
-            timings["cartoon"] = (time.perf_counter() - t2) * 1e3
-        s = Solve(lm3, np.asarray(verts), timings, info)
-        if cartoon is None:
-            self.last_solve = s
-        return s
+        geom = pipeline.geometry(rec, request, human)
+        if request.cartoon is None:
+            self.last_solve = geom
+        return geom
 
 
 _SESSION: Session | None = None

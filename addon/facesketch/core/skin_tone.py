@@ -90,16 +90,20 @@ def delta_e2000(lab1, lab2) -> np.ndarray:
                    + rt * (dc / sc) * (dhh / sh))
 
 
-def forehead_triangles(vertices: np.ndarray, triangles: np.ndarray, brow_vertices,
-                       eye_outer_left: int, eye_outer_right: int) -> np.ndarray:
-    """Triangle ids of the forehead patch (the skin-tone patch of paper section 4): centroids
-    above the brows by 10 mm, below the top of the mesh by 25 mm, and within +-30% of the outer
-    eye corners' distance (landmarks eye_left_0, eye_right_0) of the midline x = 0.
-    ``vertices`` #V by 3 mm (+Y up), ``triangles`` #F by 3; ``brow_vertices`` the brow
-    landmarks' vertex ids."""
+def forehead_triangles(vertices: np.ndarray, triangles: np.ndarray, landmark_vertices,
+                       landmark_names, landmark_regions) -> np.ndarray:
+    """Triangle ids of the forehead patch (the skin-tone patch of paper section 4), the one
+    definition the model build (skin-tone bases) and the texture synthesis (tone transfer) use:
+    centroids above the brows by 10 mm, below the top of the mesh by 25 mm, and within +-30% of
+    the outer eye corners' distance (landmarks eye_left_0, eye_right_0) of the midline x = 0.
+    ``vertices`` #V by 3 mm (+Y up), ``triangles`` #F by 3; the landmarks (83 of each): their
+    vertex ids, names and regions (landmarks83.json; the brows are the ``brow*`` regions)."""
     v = np.asarray(vertices, np.float64)
-    brow_top = float(v[np.asarray(list(brow_vertices), np.int64), 1].max())
-    iod = abs(float(v[eye_outer_left, 0] - v[eye_outer_right, 0]))
+    lmv = np.asarray(list(landmark_vertices), np.int64)
+    names = list(landmark_names)
+    brows = [lmv[i] for i, r in enumerate(landmark_regions) if r.startswith("brow")]
+    brow_top = float(v[np.asarray(brows, np.int64), 1].max())
+    iod = abs(float(v[lmv[names.index("eye_left_0")], 0] - v[lmv[names.index("eye_right_0")], 0]))
     centroid = v[np.asarray(triangles)].mean(axis=1)
     sel = ((centroid[:, 1] > brow_top + 10.0) & (centroid[:, 1] < v[:, 1].max() - 25.0)
            & (np.abs(centroid[:, 0]) < 0.3 * iod))
@@ -172,10 +176,12 @@ FIT_SAMPLES = 8192
 
 
 def transfer_tone(img: np.ndarray, forehead: np.ndarray, valid: np.ndarray,
-                  target_rgb, fs=None) -> tuple[np.ndarray, ToneReport]:
+                  target_rgb, fs=None, valid_index: np.ndarray | None = None,
+                  ) -> tuple[np.ndarray, ToneReport]:
     """The texture (H by W by 3 sRGB 0..1) moved onto the skin tone ``target_rgb`` (3, sRGB):
     within ``valid`` (H by W bool) each CIELAB axis is scaled by target / forehead
-    (:func:`tone_map`), the forehead values being the medians over ``forehead`` (H by W bool).
+    (:func:`tone_map`), the forehead values being the medians over ``forehead`` (H by W bool, or
+    its flat texel indices).
 
     The CIELAB transfer is exact on :data:`FIT_SAMPLES` texels spread over the texture; the
     whole texture gets the affine sRGB map (3 by 3 plus offset) that fits it best in least
@@ -183,28 +189,35 @@ def transfer_tone(img: np.ndarray, forehead: np.ndarray, valid: np.ndarray,
     (before clipping). Over a texture's narrow gamut of skin, lip and eye colours the map is nearly
     affine (``fit_rms`` in the report), and the native ``apply_affine_color`` (``fs``: the
     native module; numpy without it) maps a 1024² texture in ~4 ms (the numpy path ~0.8 s). Texels
-    outside ``valid`` are left as they are. Returns (float32 image, report)."""
+    outside ``valid`` are left as they are. ``valid_index``: ``np.flatnonzero(valid)`` when the
+    caller keeps it (a texture layout's, :attr:`.texture.Layout.valid_index`). The forehead is
+    gathered once; its colours after the map are read back through the same indices.
+    Returns (float32 image, report)."""
     img = np.asarray(img, np.float32)
     target = np.asarray(target_rgb, np.float64).reshape(3)
     if not np.isfinite(target).all() or (target < 0).any() or (target > 1).any():
         raise ValueError(f"skin tone colour must be sRGB in 0..1, got {target.tolist()}")
     t_lab = srgb_to_lab(target)
-    forehead = np.asarray(forehead, bool)
+    forehead = np.asarray(forehead)
+    f_idx = np.flatnonzero(forehead) if forehead.dtype == bool else forehead.ravel()
+    if len(f_idx) == 0:
+        raise ValueError("the forehead mask selects no texels")
     valid = np.asarray(valid, bool)
-    f_lab = srgb_to_lab(forehead_median(img, forehead))
-    gain, shift = tone_map(f_lab, t_lab)
-    idx = np.flatnonzero(valid)
+    idx = np.flatnonzero(valid) if valid_index is None else valid_index
     if len(idx) == 0:
         raise ValueError("the valid mask selects no texels")
-    sample = img.reshape(-1, img.shape[2])[idx[::max(1, len(idx) // FIT_SAMPLES)], :3]
-    sample = sample.astype(np.float64)
+    flat = img.reshape(-1, img.shape[2])
+    f32 = flat[f_idx, :3]
+    f_lab = srgb_to_lab(np.median(f32, axis=0))
+    fpx = f32.astype(np.float64)
+    gain, shift = tone_map(f_lab, t_lab)
+    sample = flat[idx[::max(1, len(idx) // FIT_SAMPLES)], :3].astype(np.float64)
     x = np.column_stack([sample, np.ones(len(sample))])
     y = _lab_transfer(sample, gain, shift)
     m, *_ = np.linalg.lstsq(x, y, rcond=None)
     fit_rms = float(np.sqrt(np.mean((x @ m - y) ** 2)))
     # The fit's residual on the forehead, removed by the offset (a per-channel median moves with
     # an offset): the forehead's median is then the swatch itself, clipping aside.
-    fpx = img[forehead][:, :3].astype(np.float64)
     m[3] += target - np.median(fpx @ m[:3] + m[3], axis=0)
     if fs is not None:
         out = np.asarray(fs.apply_affine_color(np.ascontiguousarray(img), valid, m))
@@ -212,7 +225,8 @@ def transfer_tone(img: np.ndarray, forehead: np.ndarray, valid: np.ndarray,
         out = img.copy()
         px = img[valid][:, :3]
         out[valid, :3] = np.clip(px @ m[:3].astype(np.float32) + m[3].astype(np.float32), 0, 1)
-    a_lab = srgb_to_lab(forehead_median(out, forehead))
+    after = np.median(out.reshape(-1, out.shape[2])[f_idx, :3], axis=0)
+    a_lab = srgb_to_lab(after)
     rep = ToneReport(t_lab.tolist(), f_lab.tolist(), a_lab.tolist(),
                      float(delta_e2000(f_lab, t_lab)), float(delta_e2000(a_lab, t_lab)), fit_rms)
     return out, rep

@@ -20,7 +20,11 @@ AUTO_LINEAR_SUBJECTS = 300
 
 
 def auto_method(rec) -> str:
-    """The method ``auto`` runs for the loaded model (see AUTO_LINEAR_SUBJECTS)."""
+    """The method ``auto`` runs for the loaded model (see AUTO_LINEAR_SUBJECTS): fixed once per
+    loaded model, the Reconstructor keeps it (``rec.auto_method``, set when it loads)."""
+    name = getattr(rec, "auto_method", None)
+    if isinstance(name, str):
+        return name
     return "linear" if rec.model.num_subjects >= AUTO_LINEAR_SUBJECTS else "meshik"
 
 
@@ -59,7 +63,7 @@ def mean(rec, landmarks, settings, info) -> np.ndarray:
 def auto(rec, landmarks, settings, info) -> np.ndarray:
     """The measured most accurate method for this model (:func:`auto_method`); the report
     names it."""
-    name = auto_method(rec)
+    name = auto_method(rec)  # the Reconstructor's, chosen when the model was loaded
     info["auto"] = name
     return globals()[name](rec, landmarks, settings, info)  # options imports this module
 

@@ -173,6 +173,14 @@ class Layout:
         v.setflags(write=False)
         return v
 
+    @functools.cached_property
+    def valid_index(self) -> np.ndarray:
+        """``np.flatnonzero(valid)``: the flat indices of the valid texels, computed once
+        (read-only; the skin-tone transfer samples its fit from them)."""
+        i = np.flatnonzero(self.valid)
+        i.setflags(write=False)
+        return i
+
 
 class TextureSynthesizer:
     """Region search (Eq. 6) and Poisson blending for one model; caches textures and masks."""
@@ -238,17 +246,22 @@ class TextureSynthesizer:
         return self._masks[region]
 
     @functools.cached_property
-    def forehead_mask(self) -> np.ndarray:
-        """Texels of the forehead patch (size by size bool), the patch the skin-tone bases were
-        measured on (skin_tone.forehead_triangles on the mean face)."""
+    def forehead_index(self) -> np.ndarray:
+        """Flat indices of the forehead patch's texels (read-only), the patch the skin-tone
+        bases were measured on: skin_tone.forehead_triangles, here on the mean face."""
         rec = self.rec
-        lmv = np.asarray(rec.landmark_vertices)
-        names = list(rec.model.landmark_names)
-        brows = [lmv[i] for i, r in enumerate(self.landmark_region) if r.startswith("brow")]
-        tris = _tone.forehead_triangles(rec.mean, rec.triangles, brows,
-                                        lmv[names.index("eye_left_0")],
-                                        lmv[names.index("eye_right_0")])
-        mask = np.isin(self.layout.triangle, tris) & self.layout.inside
+        tris = _tone.forehead_triangles(rec.mean, rec.triangles, rec.landmark_vertices,
+                                        rec.model.landmark_names, self.landmark_region)
+        i = np.flatnonzero(np.isin(self.layout.triangle, tris) & self.layout.inside)
+        i.setflags(write=False)
+        return i
+
+    @functools.cached_property
+    def forehead_mask(self) -> np.ndarray:
+        """The forehead patch's texels (size by size bool, read-only): :attr:`forehead_index`."""
+        mask = np.zeros(self.size * self.size, bool)
+        mask[self.forehead_index] = True
+        mask = mask.reshape(self.size, self.size)
         mask.setflags(write=False)
         return mask
 
@@ -314,8 +327,8 @@ class TextureSynthesizer:
         moves the forehead onto the skin-tone base)."""
         img, report = self.blend_regions(landmarks3d, gender, ethnicity, skin_tone)
         swatch = np.asarray(self.rec.model.skin_tones.means)[skin_tone]
-        img, tone = _tone.transfer_tone(img, self.forehead_mask, self.layout.valid, swatch,
-                                        self.fs)
+        img, tone = _tone.transfer_tone(img, self.forehead_index, self.layout.valid, swatch,
+                                        self.fs, self.layout.valid_index)
         report["method"] += " + skin-tone transfer"
         report["tone_transfer"] = tone.as_dict()
         return img, report

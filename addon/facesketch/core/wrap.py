@@ -11,10 +11,14 @@ mm, +Y up, the face toward +Z) and registers the face template onto it:
    rest (eyeballs, teeth, lashes, hair cards) is dropped and listed in the report.
 2. **83 landmarks on the character** (:func:`detect_landmarks`): the mesh is drawn front-on as a
    line drawing (:mod:`.line_render`), the project's detector finds the 83 points, and each is
-   lifted onto the surface under it. Two passes: the first frames the whole mesh; the second
-   frames the face found by the first as the training sketches frame theirs (the face's outline
-   width ``FACE_WIDTH_FRACTION`` of a ``RENDER_SIZE`` image) and starts the search from the first
-   pass's points. A confidence below ``MIN_CONFIDENCE`` is "no frontal face found". Or given
+   lifted onto the surface under it. ``PASSES`` passes from each of several starts (nose-tip
+   candidates from the shape alone, :func:`_nose_candidates`, times ``START_SCALES`` sizes): each
+   next pass frames the face found by the one before as the training sketches frame theirs (the
+   face's outline width ``FACE_WIDTH_FRACTION`` of a ``RENDER_SIZE`` image) and starts the search
+   from its points. A pass counts only when its points are shaped like a face in 3D
+   (:func:`_shape_residual` at most ``MAX_SHAPE_RESIDUAL``); the most confident one that counts
+   decides, and with ``CONSENSUS`` or more confident ones each point is their median. A best
+   confidence below ``MIN_CONFIDENCE`` (or no pass that counts) is "no frontal face found". Or given
    (``--landmarks``, :func:`read_landmarks`): a 3D landmark JSON in the mesh's frame
    (``{"format": "facesketch.landmarks3d", "points": [[x, y, z] | null] * 83}``, as
    ``reconstruct`` writes ``landmarks3d.json``, mm), or the 2D landmark file this module writes
@@ -27,8 +31,11 @@ mm, +Y up, the face toward +Z) and registers the face template onto it:
 4. **Non-rigid ICP** (:func:`facesketch.core.nonrigid.nonrigid_fit`): smoothness on the
    displacement, landmarks pulled to theirs, the other vertices to their closest points on the
    character. Detected landmarks (a few mm off) weigh ``DETECTED_WEIGHT`` and guide only the
-   stiff levels (then ``RELEASED`` of that); the outline and, without a texture, the brows are
-   not used (the drawing's outline is the mask's border; brows are painted, not modelled).
+   stiff levels (then ``RELEASED`` of that); mixed with given ones (the artist moved some
+   empties) they fade near the given ones (``NEAR_GIVEN_MM``), are let go in the soft levels,
+   and the similarity weighs both kinds as the fit does; the outline and, without a texture,
+   the brows are not used (the drawing's outline is the mask's border; brows are painted, not
+   modelled).
 5. **Checks of the fit**: folded or inverted triangles (normal opposite to the mean face's, or
    area below ``DEGENERATE_AREA`` of it) refuse the fit with the reason; surface distances and
    landmark residuals are reported at the character's scale.
@@ -64,14 +71,31 @@ MAX_VERTICES = _mf.MAX_VERTICES
 DOMINANT_AREA = 0.6
 #: More edges than this share used by 3+ triangles is a non-manifold mess.
 MAX_NONMANIFOLD_FRACTION = 0.01
+#: The character's width (x extent, mm) must be in this range (the template's face is about
+#: TYPICAL_FACE_WIDTH_MM wide): a model 1000 times too big or small is refused with the fix.
+FACE_WIDTH_RANGE_MM = (20.0, 2000.0)
+TYPICAL_FACE_WIDTH_MM = 150.0
 #: Detection: render side (px), the face outline's share of it, the confidence needed.
 RENDER_SIZE = 768
 FACE_WIDTH_FRACTION = 0.45
 MIN_CONFIDENCE = 0.5
 #: Detection passes (each frames and masks the face found by the previous one).
 PASSES = 3
+#: Detection starts: the geometric guess's size times these (the most confident pass wins).
+START_SCALES = (1.0, 0.88, 1.14)
+#: A pass counts only when its eye, nose and mouth points are shaped like a face in 3D: their
+#: mean distance from the mean face's (similarity fitted) at most this share of the eye
+#: distance (faces, also cartoon ones: 0.08-0.16; a sphere or a cube: 0.2-0.3).
+MAX_SHAPE_RESIDUAL = 0.18
+#: With this many passes or more that count, each landmark is their median (then onto the
+#: surface): a steadier estimate than the most confident pass alone.
+CONSENSUS = 3
+#: Detection stops after the start in which this many passes have counted (each start's
+#: passes are finished; 3 starts of 6 when all count; the starts are ordered so every nose
+#: candidate is tried first at size 1): the rest rarely change the median.
+ENOUGH_PASSES = 9
 #: Weight of detected landmarks in the fit, relative to given ones.
-DETECTED_WEIGHT = 0.25
+DETECTED_WEIGHT = 0.1
 #: A detected point counts only with ink this close (px) in the drawing.
 INK_SUPPORT_PX = 3
 #: Landmark weights in the fit: outline points are contours.
@@ -87,10 +111,15 @@ FIT = _nr.FitSettings(stiffness=(50.0, 20.0, 8.0, 3.0, 1.0, 0.5), iters_per_stif
 FIT_GUIDED = _nr.FitSettings(stiffness=FIT.stiffness[:3], iters_per_stiffness=2,
                              landmark_weight=FIT.landmark_weight,
                              min_normal_cos=FIT.min_normal_cos, max_corr_dist=FIT.max_corr_dist)
-FIT_RELEASED = _nr.FitSettings(stiffness=FIT.stiffness[3:], iters_per_stiffness=2,
+#: (6 closest-point updates per level: with the landmarks released, the surface term needs
+#: more of them to pull the features into place; 2 gave 0.1-0.4 mm worse landmarks)
+FIT_RELEASED = _nr.FitSettings(stiffness=FIT.stiffness[3:], iters_per_stiffness=6,
                                landmark_weight=FIT.landmark_weight,
                                min_normal_cos=FIT.min_normal_cos, max_corr_dist=FIT.max_corr_dist)
 RELEASED = 0.1
+#: With some points given and the others detected, detected ones this close (template mm) to a
+#: given one weigh less (quadratically to 0 at it).
+NEAR_GIVEN_MM = 40.0
 GIVEN_IN_FOLD = 0.25
 #: Fold repair: solves with the folded region left to the smoothness term.
 REPAIR_ROUNDS = 6
@@ -156,9 +185,32 @@ def _components(n: int, f: np.ndarray):
     return int(label.max()) + 1, label.ravel()
 
 
-def prepare_mesh(mesh: _mf.CharacterMesh, where: str | None = None):
+def _check_size(v: np.ndarray, where: str, caller: str) -> None:
+    """Refuse a character whose width (x extent, mm) is implausible for a face or head:
+    outside FACE_WIDTH_RANGE_MM, e.g. a model in millimetres imported into Blender as metres
+    (1000 times too big), with the size and the scale that fixes it in the caller's words."""
+    w = float(np.ptp(v[:, 0]))
+    lo, hi = FACE_WIDTH_RANGE_MM
+    if lo <= w <= hi:
+        return
+    k = 10.0 ** round(np.log10(TYPICAL_FACE_WIDTH_MM / max(w, 1e-30)))
+    if caller == "blender":
+        unit = {1e-3: "millimetres", 1e-2: "centimetres"}.get(k)
+        why = f"if it was modelled in {unit}, " if unit else ""
+        raise ValueError(f"{where}: the mesh is {w / 1000:.3g} m wide; a face is about "
+                         f"{TYPICAL_FACE_WIDTH_MM / 1000:.2g} m: {why}scale it by {k:g} "
+                         "(Object properties > Scale, or S then the factor in the viewport)")
+    unit = {1e3: "metres", 1e1: "centimetres"}.get(k)
+    why = f"if it was modelled in {unit}, " if unit else ""
+    raise ValueError(f"{where}: the mesh is {w:.3g} mm wide; a face is about "
+                     f"{TYPICAL_FACE_WIDTH_MM:.0f} mm (the file's units are read as "
+                     f"millimetres): {why}scale it by {k:g}")
+
+
+def prepare_mesh(mesh: _mf.CharacterMesh, where: str | None = None, caller: str = "cli"):
     """Check and clean the character (step 1 of the module doc). Returns the mesh reduced to
-    its dominant part (unused vertices dropped) and what was done (dict)."""
+    its dominant part (unused vertices dropped) and what was done (dict). ``caller``: "cli"
+    or "blender", whose units and words a size refusal uses."""
     where = where or mesh.path
     v = np.asarray(mesh.vertices, np.float64)
     f = np.asarray(mesh.triangles, np.int64)
@@ -172,8 +224,9 @@ def prepare_mesh(mesh: _mf.CharacterMesh, where: str | None = None):
     area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
     good = area > 1e-12 * max(float(np.ptp(v, axis=0).max()) ** 2, 1e-30)
     if good.sum() < 100:
-        raise ValueError(f"{where}: {int(good.sum())} non-degenerate triangles; a face mesh needs "
-                         "at least 100")
+        raise ValueError(f"{where}: the mesh has too few faces to be a face: "
+                         f"{int(good.sum())} triangles (not counting flat ones), at least 100 "
+                         "are needed")
     f, area = f[good], area[good]
     keep_f = good.copy()
     e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), 1)
@@ -204,6 +257,7 @@ def prepare_mesh(mesh: _mf.CharacterMesh, where: str | None = None):
         cuv = np.asarray(cuv, np.float64)[keep_f][sel]
     out = _mf.CharacterMesh(v[used], remap[fk], cuv, mesh.texture, mesh.color, mesh.path,
                             mesh.texture_path)
+    _check_size(out.vertices, where, caller)
     out.triangles = _nr.orient_front(out.vertices, out.triangles)
     # orientation consistency: a manifold, consistently oriented edge appears once each way
     de = np.concatenate([out.triangles[:, [0, 1]], out.triangles[:, [1, 2]],
@@ -314,6 +368,21 @@ def _similarity_from(model: WrapModel, pts3: np.ndarray, ok: np.ndarray):
     return _nr.umeyama(lm[ok], pts3[ok], w[ok])
 
 
+def _shape_residual(model: WrapModel, pts3: np.ndarray, ok: np.ndarray, sim) -> float:
+    """How far (mean, over the eye distance) the eye, nose and mouth points ``pts3`` (83 by 3,
+    ``ok`` 83) are from the mean face's placed on them by ``sim``."""
+    s, rot, t = sim
+    lm = model.mean[model.landmark_vertices]
+    inner = ok.copy()
+    inner[OUTLINE] = False
+    inner[BROWS] = False
+    if inner.sum() < 6:
+        return np.inf
+    iod = np.linalg.norm(lm[0:8].mean(0) - lm[8:16].mean(0))
+    d = np.linalg.norm(lm[inner] * s @ rot.T + t - pts3[inner], axis=1)
+    return float(d.mean() / max(s * iod, 1e-9))
+
+
 def _face_view(model: WrapModel, sim) -> _lr.FrontView:
     """A view framing the mean face placed by ``sim`` like the training sketches frame faces."""
     s, rot, t = sim
@@ -324,22 +393,57 @@ def _face_view(model: WrapModel, sim) -> _lr.FrontView:
     return _lr.FrontView(RENDER_SIZE, scale, float(centre[0]), float(centre[1]))
 
 
-def _geometric_guess(model: WrapModel, v: np.ndarray):
-    """A first placement of the mean face on the character from its shape alone: the nose tip
-    is the most forward point; the size is the width of the head's front half at the nose
-    tip's height against the mean face's. Returns a similarity (s, R = I, t)."""
-    def width_at_tip(p):
-        tip = p[np.argmax(p[:, 2])]
+def _nose_candidates(p: np.ndarray) -> list:
+    """Where the nose tip may be (vertex positions, best first): the most forward point, and
+    the most prominent point of the midline (ahead of its surroundings 8-16% of the head's
+    width away: a nose is a narrow bump, a bulging forehead or a cartoon's big cranium is a
+    broad one) when it is elsewhere."""
+    out = [p[np.argmax(p[:, 2])]]
+    w = float(np.ptp(p[:, 0]))
+    cx = 0.5 * (p[:, 0].min() + p[:, 0].max())
+    front = p[:, 2] > np.percentile(p[:, 2], 50)
+    mid = np.flatnonzero(front & (np.abs(p[:, 0] - cx) < 0.03 * w))
+    if len(mid) == 0:
+        return out
+    mid = mid[:: max(1, len(mid) // 1500)]
+    sub = p[front][:: max(1, int(front.sum()) // 4000)]
+    best, best_prom = None, -np.inf
+    for a in range(0, len(mid), 256):
+        q = p[mid[a:a + 256]]
+        d = np.linalg.norm(q[:, None, :2] - sub[None, :, :2], axis=-1)
+        ring = (d > 0.08 * w) & (d < 0.16 * w)
+        z = np.where(ring, sub[None, :, 2], np.nan)
+        cnt = ring.sum(1)
+        with np.errstate(invalid="ignore"):
+            prom = q[:, 2] - np.nanmean(np.where(cnt[:, None] > 0, z, 0.0), axis=1)
+        prom = np.where(cnt > 8, prom, -np.inf)
+        k = int(np.argmax(prom))
+        if prom[k] > best_prom:
+            best, best_prom = q[k], prom[k]
+    h = float(np.ptp(p[:, 1]))
+    if best is not None and np.linalg.norm(best - out[0]) > 0.05 * h:
+        out.append(best)
+    return out
+
+
+def _geometric_guesses(model: WrapModel, v: np.ndarray) -> list:
+    """First placements of the mean face on the character from its shape alone, one per nose
+    candidate (:func:`_nose_candidates`); the size is the width of the head's front half at the
+    nose tip's height against the mean face's. Returns similarities (s, R = I, t)."""
+    def width_at(p, tip):
         h = np.ptp(p[:, 1])
         band = np.abs(p[:, 1] - tip[1]) < 0.04 * h
         wb = np.ptp(p[band, 0]) if band.sum() > 2 else np.ptp(p[:, 0])
         front = band & (p[:, 2] > tip[2] - 0.45 * wb)
-        return tip, (np.ptp(p[front, 0]) if front.sum() > 2 else wb)
+        return np.ptp(p[front, 0]) if front.sum() > 2 else wb
 
-    tip_c, w_c = width_at_tip(v)
-    tip_m, w_m = width_at_tip(model.mean)
-    s = float(w_c / max(w_m, 1e-9))
-    return s, np.eye(3), tip_c - s * tip_m
+    tip_m = model.mean[np.argmax(model.mean[:, 2])]
+    w_m = width_at(model.mean, tip_m)
+    out = []
+    for tip_c in _nose_candidates(v):
+        s = float(width_at(v, tip_c) / max(w_m, 1e-9))
+        out.append((s, np.eye(3), tip_c - s * tip_m))
+    return out
 
 
 def _keep_near(model: WrapModel, sim, v: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -355,6 +459,10 @@ def _keep_near(model: WrapModel, sim, v: np.ndarray, f: np.ndarray) -> np.ndarra
     return near[f].all(1)
 
 
+#: How to help a fit that folds, by caller.
+FOLD_HINT = {"cli": "check the landmarks there (--landmarks) or smooth the mesh",
+             "blender": "move the landmark empties there (Place CS-Face Landmarks) or smooth "
+                        "the mesh"}
 #: How to help a refused detection, by caller: the CLI's frame and option, Blender's view.
 ORIENTATION_HINT = {
     "cli": "is the face toward +Z and +Y up? else place the landmarks: --landmarks FILE",
@@ -373,24 +481,71 @@ def detect_landmarks(model: WrapModel, mesh: _mf.CharacterMesh, progress: Progre
                          "--landmarks (or rebuild the model with Blender available)")
     say = progress or (lambda m: None)
     v, f = mesh.vertices, mesh.triangles
-    sim = _geometric_guess(model, v)
     surface = _nr.Surface(v, f, k=16, native=True)
-    conf, doc, r, view, ok = 0.0, None, None, None, None
-    for k in range(PASSES):
-        view = _face_view(model, sim)
-        r = _lr.render_front(v, f, view, mesh.corner_uv, mesh.texture,
-                             keep=_keep_near(model, sim, v, f))
-        s, rot, t = sim
-        init = view.to_pixels(model.mean[model.landmark_vertices] * s @ rot.T + t)
-        doc = model.detector.detect_pixels(r.image, "front.png", initial=init)
-        conf = float(doc["detection"]["confidence"])
-        pts, ok = _lift(mesh, view, np.asarray(doc["points"], float), r, surface)
-        say(f"  landmarks: pass {k + 1}/{PASSES}, detector confidence {conf:.2f}")
-        if ok.sum() < 12:
+    best = None
+    # the geometric guesses at a few sizes: the detector's search range is limited
+    tip = model.mean[np.argmax(model.mean[:, 2])]
+    # interleaved (every nose candidate at size 1 first), so an early stop has tried each
+    guesses = _geometric_guesses(model, v)
+    starts = [(g[0] * k, g[1], g[2] + (1.0 - k) * g[0] * tip)
+              for k in START_SCALES for g in guesses]
+    passes = PASSES
+    shaky = None  # the most confident pass not shaped like a face
+    good = []
+    for j, sim in enumerate(starts):
+        for k in range(passes):
+            view = _face_view(model, sim)
+            r = _lr.render_front(v, f, view, mesh.corner_uv, mesh.texture,
+                                 keep=_keep_near(model, sim, v, f))
+            s, rot, t = sim
+            init = view.to_pixels(model.mean[model.landmark_vertices] * s @ rot.T + t)
+            doc = model.detector.detect_pixels(r.image, "front.png", initial=init)
+            conf = float(doc["detection"]["confidence"])
+            pts, ok = _lift(mesh, view, np.asarray(doc["points"], float), r, surface)
+            say(f"  landmarks: start {j + 1}/{len(starts)}, pass {k + 1}/{passes}, detector "
+                f"confidence {conf:.2f}")
+            if ok.sum() < 12:
+                break
+            sim_k = _similarity_from(model, pts, ok)
+            res = _shape_residual(model, pts, ok, sim_k)
+            # the most confident pass whose points, in 3D, are shaped like a face
+            if res <= MAX_SHAPE_RESIDUAL and conf >= MIN_CONFIDENCE:
+                good.append((pts, ok))
+            if res <= MAX_SHAPE_RESIDUAL and (best is None or conf > best[0]):
+                best = (conf, doc, r, view, pts, ok)
+            elif best is None and (shaky is None or conf > shaky[0]):
+                shaky = (conf, res)
+            if k + 1 < passes:
+                sim = sim_k
+        if len(good) >= ENOUGH_PASSES:  # enough consistent confident passes: stop early
+            break
+    if best is None:
+        if shaky is None:
             raise ValueError(f"{where}: no frontal face found (the detected points miss the "
                              f"mesh; {hint})")
-        if k + 1 < PASSES:
-            sim = _similarity_from(model, pts, ok)
+        raise ValueError(f"{where}: no frontal face found (the detected points are not shaped "
+                         f"like a face: {shaky[1]:.2f} of the eye distance off the mean face's "
+                         f"on average, at most {MAX_SHAPE_RESIDUAL}; {hint})")
+    conf, doc, r, view, pts, ok = best
+    single = None
+    if len(good) >= CONSENSUS:  # the median of the passes that count, each point
+        many = np.stack([g[0] for g in good])
+        seen = np.stack([g[1] for g in good])
+        placed = seen.sum(0) * 2 > len(good)  # by most of them
+        med = np.zeros((83, 3))
+        for i in np.flatnonzero(placed):
+            med[i] = np.median(many[seen[:, i], i], axis=0)
+        single = (pts.copy(), ok.copy())
+        pts = np.where(placed[:, None], med, pts)
+        ok = ok & placed
+        if ok.any():
+            _, _, q, _, _ = surface.query(pts[ok])
+            pts[ok] = q
+        # the landmark file (front_landmarks.json) holds the points used, in the best view
+        px2 = np.asarray(doc["points"], float)
+        px2[ok] = view.to_pixels(pts[ok])
+        single_px = np.asarray(doc["points"], float)
+        doc["points"] = [[round(float(x), 3), round(float(y), 3)] for x, y in px2]
     # only points the drawing supports (ink within INK_SUPPORT_PX): brows and lip borders a
     # mesh has no geometry for are left to the surface term of the fit
     px = np.asarray(doc["points"], float)
@@ -400,17 +555,37 @@ def detect_landmarks(model: WrapModel, mesh: _mf.CharacterMesh, progress: Progre
     for dy in range(-rad, rad + 1):
         for dx in range(-rad, rad + 1):
             near |= np.roll(np.roll(ink, dy, 0), dx, 1)
-    ix = np.clip(px.astype(np.int64), 0, view.size - 1)
-    supported = near[ix[:, 1], ix[:, 0]]
-    ok = ok & supported
-    if mesh.texture is None or mesh.corner_uv is None:  # brows are painted, not modelled
-        ok[BROWS] = False
-    ok[OUTLINE] = False  # the drawing's outline is the mask's border: the surface term fits it
+    def usable(px, ok):
+        ix = np.clip(px.astype(np.int64), 0, view.size - 1)
+        ok = ok & near[ix[:, 1], ix[:, 0]]
+        if mesh.texture is None or mesh.corner_uv is None:  # brows are painted, not modelled
+            ok[BROWS] = False
+        ok[OUTLINE] = False  # the drawing's outline is the mask's border: the surface fits it
+        return ok
+
+    lifted = ok.copy()
+    ok = usable(px, ok)
+    if single is not None:
+        single = (single[0], usable(single_px, single[1]))
     if conf < MIN_CONFIDENCE:
         raise ValueError(f"{where}: no frontal face found (landmark detector confidence "
                          f"{conf:.2f} < {MIN_CONFIDENCE} on the front drawing; {hint})")
+    if ok.sum() < 12:  # as _check_landmarks would refuse the fit later
+        raise ValueError(f"{where}: no frontal face found (only {int(ok.sum())} of the 83 "
+                         f"landmarks are on the drawing's features, at least 12 are needed; "
+                         f"{hint})")
+    # every one of the 83 on the surface, for the add-on's empties: the unsure ones (not used
+    # by the fit) where the detector put them, or where the mean face placed on the sure ones
+    # has them when the drawing had nothing under them
+    everywhere = pts.copy()
+    miss = ~lifted
+    if miss.any():
+        s_, rot_, t_ = _similarity_from(model, pts, ok)
+        everywhere[miss] = model.mean[model.landmark_vertices[miss]] * s_ @ rot_.T + t_
+        _, _, q, _, _ = surface.query(everywhere[miss])
+        everywhere[miss] = q
     doc["front_view"] = view.to_json()
-    return pts, ok, {"detection": doc, "render": r}
+    return pts, ok, {"detection": doc, "render": r, "single": single, "all_points": everywhere}
 
 
 # --------------------------------------------------------------------------- fit
@@ -438,9 +613,12 @@ def _stats(d: np.ndarray) -> dict:
 
 def fit_template(model: WrapModel, mesh: _mf.CharacterMesh, landmarks: np.ndarray,
                  observed: np.ndarray, progress: Progress | None = None,
-                 where: str = "<mesh>", weight: float = 1.0) -> Fit:
+                 where: str = "<mesh>", weight=1.0, caller: str = "cli") -> Fit:
     """Steps 3-5 of the module doc; ``weight`` scales the landmark term (detected landmarks,
-    a few mm off, take ``DETECTED_WEIGHT``). Raises ValueError when the fit folds."""
+    a few mm off, take ``DETECTED_WEIGHT``): one number, or 83 (one per landmark: given
+    points 1, detected ones ``DETECTED_WEIGHT``, e.g. the artist moved some empties only).
+    Points weighing 1 pull at every level; lighter ones guide the stiff levels and are then
+    released (``RELEASED``). Raises ValueError when the fit folds."""
     say = progress or (lambda m: None)
     lm_v_all = model.landmark_vertices
     obs = np.asarray(observed, bool)
@@ -448,7 +626,11 @@ def fit_template(model: WrapModel, mesh: _mf.CharacterMesh, landmarks: np.ndarra
     w_all = np.ones(83)
     lm_v, lm_c, lm_w = lm_v_all[obs], np.asarray(landmarks, np.float64)[obs], w_all[obs]
     x0 = model.mean
-    s, rot, t = _nr.umeyama(x0[lm_v], lm_c, lm_w)
+    weight = np.broadcast_to(np.asarray(weight, np.float64), (83,))[obs]
+    full = weight >= 1.0  # given: pulls at every level
+    mixed = full.any() and not full.all()
+    # the similarity weighs the points as the fit does (given ones over detected ones)
+    s, rot, t = _nr.umeyama(x0[lm_v], lm_c, lm_w * weight if mixed else lm_w)
     if not (np.isfinite(s) and s > 0):
         raise ValueError(f"{where}: the landmarks give no usable similarity")
     # the character in the model frame
@@ -462,13 +644,23 @@ def fit_template(model: WrapModel, mesh: _mf.CharacterMesh, landmarks: np.ndarra
         if i in (1, n // 2, n):
             say(f"  fit: solve {i}/{n}")
 
-    if weight >= 1.0:
+    released = RELEASED
+    if mixed:
+        # some points given (edited), the others detected: near an edited point the artist's
+        # point governs, so detected ones within NEAR_GIVEN_MM of one (on the mean face) fade
+        d = np.linalg.norm(x0[lm_v][:, None] - x0[lm_v[full]][None], axis=2).min(1)
+        lm_w = np.where(full, lm_w, lm_w * np.clip(d / NEAR_GIVEN_MM, 0.0, 1.0) ** 2)
+    if full.all():
         x = _nr.nonrigid_fit(x0, model.triangles, surf, lm_v, lm_m, lm_w, lap, FIT,
                              progress=report_progress)
     else:  # detected landmarks guide the stiff levels only; the surface finishes the fit
         x = _nr.nonrigid_fit(x0, model.triangles, surf, lm_v, lm_m, lm_w, lap, FIT_GUIDED,
                              progress=report_progress)
-        x = _nr.nonrigid_fit(x0, model.triangles, surf, lm_v, lm_m, lm_w * RELEASED, lap,
+        # with some points given (edited), the detected ones are let go entirely in the soft
+        # levels: where they disagree with the edited ones, the artist's points win
+        released = RELEASED if not full.any() else 0.0
+        x = _nr.nonrigid_fit(x0, model.triangles, surf, lm_v, lm_m,
+                             np.where(full, lm_w, lm_w * released), lap,
                              FIT_RELEASED, progress=report_progress, start=x)
     # folds: triangles turned over or collapsed; their vertices (and a ring around them) lose
     # the closest-point term and follow their neighbours (REPAIR_ROUNDS solves at the last
@@ -492,8 +684,8 @@ def fit_template(model: WrapModel, mesh: _mf.CharacterMesh, landmarks: np.ndarra
         repaired = max(repaired, int(bad.sum()))
         # detected landmarks in the released region are released too (they caused the fold)
         # (given ones are softened there: GIVEN_IN_FOLD)
-        w_rep = (np.where(mark[lm_v], lm_w * GIVEN_IN_FOLD, lm_w) if weight >= 1.0
-                 else np.where(mark[lm_v], 0.0, lm_w * RELEASED))
+        w_rep = np.where(full, np.where(mark[lm_v], lm_w * GIVEN_IN_FOLD, lm_w),
+                         np.where(mark[lm_v], 0.0, lm_w * released))
         x = _nr.nonrigid_fit(x0, f, surf, lm_v, lm_m, w_rep, lap, REPAIR, start=x, exclude=mark)
     # distances (character units)
     tri, _, _, d_tc, boundary = surf.query(x)
@@ -539,8 +731,7 @@ def fit_template(model: WrapModel, mesh: _mf.CharacterMesh, landmarks: np.ndarra
                            for k in near})[:4]
         raise ValueError(f"{where}: the wrap folds: {int(flipped.sum())} template triangles turn "
                          f"over and {int((degenerate & ~flipped).sum())} collapse (near "
-                         f"{', '.join(lm_names)}); check the landmarks there (--landmarks) or "
-                         "smooth the mesh")
+                         f"{', '.join(lm_names)}); {FOLD_HINT[caller]}")
     mesh_m = _mf.CharacterMesh(cv, mesh.triangles, mesh.corner_uv, mesh.texture, mesh.color,
                                mesh.path, mesh.texture_path)
     return Fit(x, (x * s) @ rot.T + t, float(s), rot, t, report, surf, mesh_m)
@@ -633,11 +824,13 @@ class CsFaceWrap:
 
 def wrap_mesh(mesh: _mf.CharacterMesh, model: WrapModel, landmarks=None,
               texture_size: int = TEXTURE_SIZE, progress: Progress | None = None,
-              where: str | None = None, detected: bool = False,
+              where: str | None = None, detected=False,
               caller: str = "cli") -> CsFaceWrap:
     """Wrap an already read mesh. ``landmarks``: None (detect), a path (:func:`read_landmarks`)
-    or (points 83 by 3, observed 83) in the mesh's frame (``detected``: they are
-    :func:`detect_landmarks`' points, unedited, and weigh as such). Returns the fit, the
+    or (points 83 by 3, observed 83) in the mesh's frame. ``detected``: True when they are
+    :func:`detect_landmarks`' points, unedited, and weigh as such; or 83 bools, per point (the
+    add-on's empties: the ones the artist did not move stay detected, only the moved ones are
+    given and pull at full weight). Returns the fit, the
     texture, the report and the output files (name -> text, bytes) for
     :func:`facesketch.core.safeio.write_dir`."""
     from . import obj as _obj
@@ -651,7 +844,7 @@ def wrap_mesh(mesh: _mf.CharacterMesh, model: WrapModel, landmarks=None,
         raise ValueError(f"texture size must be an integer 16..4096, got {texture_size!r}")
     t0 = time.perf_counter()
     timings = {}
-    mesh, mesh_info = prepare_mesh(mesh, where)
+    mesh, mesh_info = prepare_mesh(mesh, where, caller)
     timings["prepare"] = time.perf_counter() - t0
     say(f"  mesh: {mesh_info['vertices']} vertices, {mesh_info['triangles']} triangles, "
         f"{mesh_info['dropped_parts']} small parts dropped")
@@ -675,12 +868,28 @@ def wrap_mesh(mesh: _mf.CharacterMesh, model: WrapModel, landmarks=None,
         pts, obs = (np.asarray(a) for a in landmarks)
         pts = pts.astype(np.float64).reshape(83, 3)
         obs = obs.astype(bool).reshape(83)
-        kind = "detected" if detected else "given"
+        det = np.broadcast_to(np.asarray(detected, bool), (83,))
+        n_given = int((obs & ~det).sum())
+        kind = ("detected" if n_given == 0 else "given" if not (obs & det).any()
+                else f"given ({n_given} edited) + detected")
     timings["landmarks"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     # detected points, also when given back as a wrap's 2D file, weigh less than 3D ones
-    fit = fit_template(model, mesh, pts, obs, say, where,
-                       DETECTED_WEIGHT if kind in ("detected", "file (2d-front)") else 1.0)
+    if kind in ("detected", "file (2d-front)"):
+        weight = DETECTED_WEIGHT
+    elif kind.startswith("given ("):
+        weight = np.where(det, DETECTED_WEIGHT, 1.0)
+    else:
+        weight = 1.0
+    try:
+        fit = fit_template(model, mesh, pts, obs, say, where, weight, caller)
+    except ValueError:
+        if det_info is None or info.get("single") is None:
+            raise
+        # the consensus of the passes folds the fit: the most confident pass alone
+        say("  fit: folds with the consensus of the detection passes; the most confident pass")
+        pts, obs = info["single"]
+        fit = fit_template(model, mesh, pts, obs, say, where, weight, caller)
     timings["fit"] = time.perf_counter() - t1
     sd = fit.report["surface_distance_template_to_character_mm"]["covered"]
     say(f"  fit: landmark residual mean {fit.report['landmark_residual_mm']['mean']:.2f} mm, "

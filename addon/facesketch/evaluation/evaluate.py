@@ -621,6 +621,21 @@ def draw_mesh(ax, verts, tris, view="front", face_values=None, cmap=None, norm=N
     ax.axis("off")
 
 
+def _save_figure(fig, path: Path, dpi: int, title: str | None = None, title_size: int = 10,
+                 tight: bool = False) -> Path:
+    """Finish a figure: its title (``title``, at ``title_size`` pt), ``tight_layout`` when
+    ``tight``, then saved as PNG at ``dpi`` and closed. Returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    if title is not None:
+        fig.suptitle(title, fontsize=title_size)
+    if tight:
+        fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
     import matplotlib
 
@@ -659,12 +674,9 @@ def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
     cax = fig.add_axes([0.865, 0.15, 0.03, 0.6])
     cb = fig.colorbar(sm, cax=cax, extend="max")
     cb.set_label("per-vertex error (mm), mean over subjects")
-    fig.suptitle(f"Per-vertex error on the mean face\n({n} held-out faces, 1 px noise, camera known)",
-                 fontsize=10)
-    p = out_dir / "eval_heatmap.png"
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save_figure(
+        fig, out_dir / "eval_heatmap.png", 90,
+        f"Per-vertex error on the mean face\n({n} held-out faces, 1 px noise, camera known)"))
 
     # --- Fig. 8B: bar chart per method and noise
     noises = [noise_key(s) for s in doc["protocol"]["noise_px"]]
@@ -701,13 +713,10 @@ def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("mean per-vertex error (mm), ± std over subjects")
     axes[0].legend(fontsize=7, loc="upper center", ncol=3, frameon=False)
-    fig.suptitle(f"Reconstruction error by method and pixel noise ({n} held-out faces, rigid alignment)",
-                 fontsize=10)
-    fig.tight_layout()
-    p = out_dir / "eval_methods.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save_figure(
+        fig, out_dir / "eval_methods.png", 100,
+        f"Reconstruction error by method and pixel noise ({n} held-out faces, rigid alignment)",
+        tight=True))
 
     # --- Fig. 2: ground truth vs parallel vs perspective
     subj = doc["subjects"]
@@ -745,10 +754,7 @@ def write_figures(doc: dict, arrays: dict, out_dir: Path) -> list[Path]:
                  "perspective projection;\nerrors after rigid alignment, red: true midline profile",
                  fontsize=9)
     fig.subplots_adjust(left=0.0, right=1.0, top=0.9, bottom=0.0, wspace=0.0, hspace=0.18)
-    p = out_dir / "eval_projection.png"
-    fig.savefig(p, dpi=95)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save_figure(fig, out_dir / "eval_projection.png", 95))
     return written
 
 
@@ -829,16 +835,24 @@ def write_decomposition_figure(runs: list[tuple[dict, dict]], out_dir: Path) -> 
     ax.set_title("Landmark error per axis", fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     n = [d["protocol"]["subjects"] for d, _ in runs]
-    fig.suptitle(f"Error decomposition on the two held-out sets ({' and '.join(map(str, n))} faces)",
-                 fontsize=10)
-    fig.tight_layout()
-    p = out_dir / "eval_decomposition.png"
-    fig.savefig(p, dpi=95)
-    plt.close(fig)
-    return p
+    return _save_figure(
+        fig, out_dir / "eval_decomposition.png", 95,
+        f"Error decomposition on the two held-out sets ({' and '.join(map(str, n))} faces)",
+        tight=True)
 
 
 # ---------------------------------------------------------------- entry point
+def uncertainty_protocol():
+    """The parts of this protocol evaluation/uncertainty.py's calibration uses (passed in: that
+    module does not import this one)."""
+    from . import uncertainty as _uncertainty_eval
+
+    return _uncertainty_eval.Protocol(
+        heldout_sets=tuple(HELDOUT_SETS), heldout_set=heldout_set, draw_protocol=draw_protocol,
+        landmark_doc=landmark_doc, principal_point=PRINCIPAL_POINT, image_side=IMAGE_SIDE,
+        draw_mesh=draw_mesh, save_figure=_save_figure)
+
+
 def evaluate(model=None, out=None, n_subjects=None, quick=False, figures_dir=None,
              progress=print, data=None) -> dict:
     """Run on both held-out sets, write results.json and table.md into ``out``, the figures
@@ -855,6 +869,16 @@ def evaluate(model=None, out=None, n_subjects=None, quick=False, figures_dir=Non
                                "noise_px": wdoc["protocol"]["noise_px"]}
     doc["wide"]["generator"] = _wide.WideSettings().as_dict()
     doc["timings_s"]["wide_total"] = wdoc["timings_s"]["total"]
+    from . import uncertainty as _uncertainty_eval  # issue 14 item 5: is the std calibrated?
+
+    t_unc = time.perf_counter()
+    if figures_dir:
+        Path(figures_dir).mkdir(parents=True, exist_ok=True)
+    doc["uncertainty"] = _uncertainty_eval.run(
+        uncertainty_protocol(), rec=arrays["rec"], n_subjects=QUICK_SUBJECTS if quick and n_subjects is None else n_subjects,
+        data=data, progress=progress,
+        figure=Path(figures_dir) / "uncertainty_heatmap.png" if figures_dir else None)
+    doc["timings_s"]["uncertainty"] = round(time.perf_counter() - t_unc, 3)
     out = Path(out) if out else REPO_DIR / "build" / "evaluation"
     out.mkdir(parents=True, exist_ok=True)
     figures = []
@@ -862,6 +886,8 @@ def evaluate(model=None, out=None, n_subjects=None, quick=False, figures_dir=Non
         figures = write_figures(doc, arrays, figures_dir)
         figures.append(write_decomposition_figure([(doc, arrays), (doc["wide"], warrays)],
                                                   figures_dir))
+        if doc["uncertainty"].get("figure"):
+            figures.append(Path(doc["uncertainty"]["figure"]))
     doc["figures"] = [str(p) for p in figures]
     doc["timings_s"]["total_with_figures"] = round(time.perf_counter() - t0, 3)
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")

@@ -9,16 +9,24 @@ Two kinds:
 * **transform sets** are image transforms (numpy / scipy) of the ``heldout`` renders, with the
   true points moved along where the transform moves the picture:
 
-  ==========  ===========================================================================
-  ``thick``   lines thickened by a grey erosion with a disk of radius 1.5–3 px (at 1024 px)
-  ``broken``  strokes broken into dashes: the ink where a smooth noise field (σ 3 px at 1024
-              px) is below its 30–45 % quantile is erased
-  ``hair``    15–30 hair strands (quadratic Bézier curves) falling from 0.8–1.4 IOD above the
-              brows to 0.1–0.4 IOD above them, across the forehead
-  ``scan``    pencil on toned paper: ink × 0.55–0.8 with a grain, paper 0.80–0.92 with a
-              low-frequency tone, blur σ 0.6–1.0 px, noise σ 0.015–0.03, a margin of 5–20 % of
-              the side on each side, a rotation by ±(3–9)°, JPEG quality 35–60
-  ==========  ===========================================================================
+  ===========  ===========================================================================
+  ``thick``    lines thickened by a grey erosion with a disk of radius 1.5–3 px (at 1024 px)
+  ``broken``   strokes broken into dashes: the ink where a smooth noise field (σ 3 px at 1024
+               px) is below its 30–45 % quantile is erased
+  ``hair``     15–30 hair strands (quadratic Bézier curves) falling from 0.8–1.4 IOD above the
+               brows to 0.1–0.4 IOD above them, across the forehead
+  ``scan``     pencil on toned paper: ink × 0.55–0.8 with a grain, paper 0.80–0.92 with a
+               low-frequency tone, blur σ 0.6–1.0 px, noise σ 0.015–0.03, a margin of 5–20 %
+               of the side on each side, a rotation by ±(3–9)°, JPEG quality 35–60
+  ``sketchy``  overdrawn strokes: the drawing traced a second time, displaced by a smooth
+               field (8 cells across) of 1.5–3.5 px at 1024 px, with 45–85 % of the ink
+  ``warp``     loose proportions: the drawing bent by a smooth displacement field (6 cells
+               across) of 0.03–0.06 IOD, the true points moved along
+  ===========  ===========================================================================
+
+``sketchy`` and ``warp`` were added later (issue 15): none of these styles is used in training
+(the detector learns from the ``train`` renders alone; an image-space augmentation of those with
+clutter strokes, gaps, paper tone and small rotations was measured and not kept).
 
 Each item's transform draws from ``np.random.default_rng(SeedSequence([seed,
 TRANSFORM_CODE[name], index]))``; the same inputs give byte-identical PNGs. A transform set is
@@ -44,7 +52,7 @@ from ..core import landmark_file as _lf
 #: Renderer styles (sketches.STYLES) evaluated as style-shifted sets.
 RENDERER_SETS = ("creases",)
 #: Image transforms of the heldout renders.
-TRANSFORM_CODE = {"thick": 11, "broken": 12, "hair": 13, "scan": 14}
+TRANSFORM_CODE = {"thick": 11, "broken": 12, "hair": 13, "scan": 14, "sketchy": 15, "warp": 16}
 TRANSFORM_SETS = tuple(TRANSFORM_CODE)
 #: Every set evaluate --detector reports: the in-style held-out set first.
 ALL_SETS = ("heldout",) + RENDERER_SETS + TRANSFORM_SETS
@@ -163,7 +171,53 @@ def scan(lum: np.ndarray, points: np.ndarray, rng: np.random.Generator):
     return np.asarray(_PIL.open(buf).convert("L"), np.float64) / 255.0, pts
 
 
-TRANSFORMS: dict[str, Callable] = {"thick": thick, "broken": broken, "hair": hair, "scan": scan}
+def _smooth_field(shape, cells: int, rng: np.random.Generator) -> np.ndarray:
+    """A smooth random field (H by W, unit-ish amplitude): a cells by cells normal grid, cubic."""
+    from scipy import ndimage
+
+    h, w = shape
+    g = rng.standard_normal((cells, cells))
+    return ndimage.zoom(g, (h / cells + 1e-9, w / cells + 1e-9), order=3)[:h, :w]
+
+
+def sketchy(lum: np.ndarray, points: np.ndarray, rng: np.random.Generator):
+    """Overdrawn strokes: the drawing traced a second time, displaced by a smooth field of
+    1.5–3.5 px (at 1024) and drawn with 45–85 % of the ink, over the first."""
+    from scipy import ndimage
+
+    h, w = lum.shape
+    amp = rng.uniform(1.5, 3.5) * w / REFERENCE_SIZE
+    dx = amp * _smooth_field(lum.shape, 8, rng)
+    dy = amp * _smooth_field(lum.shape, 8, rng)
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    second = ndimage.map_coordinates(1.0 - lum, [yy + dy, xx + dx], order=1, cval=0.0)
+    return np.minimum(lum, 1.0 - rng.uniform(0.45, 0.85) * second), points
+
+
+def warp(lum: np.ndarray, points: np.ndarray, rng: np.random.Generator):
+    """Loose proportions: the whole drawing bent by a smooth displacement field of 0.03–0.06
+    IOD (about 6 cells across the image); the points move with the picture."""
+    from scipy import ndimage
+
+    h, w = lum.shape
+    amp = rng.uniform(0.03, 0.06) * _eye_dist(points)
+    dx = amp * _smooth_field(lum.shape, 6, rng)
+    dy = amp * _smooth_field(lum.shape, 6, rng)
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    # output pixel (x, y) shows the input at (x + dx, y + dy)
+    out = 1.0 - ndimage.map_coordinates(1.0 - lum, [yy + dy, xx + dx], order=1, cval=0.0)
+    # a point p moves to q with q + d(q) = p (fixed-point iterations; |∇d| << 1)
+    q = np.asarray(points, float).copy()
+    for _ in range(6):
+        c = [np.clip(q[:, 1] - 0.5, 0, h - 1), np.clip(q[:, 0] - 0.5, 0, w - 1)]
+        d = np.stack([ndimage.map_coordinates(dx, c, order=1),
+                      ndimage.map_coordinates(dy, c, order=1)], 1)
+        q = points - d
+    return out, q
+
+
+TRANSFORMS: dict[str, Callable] = {"thick": thick, "broken": broken, "hair": hair, "scan": scan,
+                                   "sketchy": sketchy, "warp": warp}
 
 
 def apply(name: str, lum: np.ndarray, points: np.ndarray, seed: int, index: int):

@@ -1,10 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include <limits>
 #include <optional>
 
 #include "../bindings.h"
 #include "facesketch/landmarks/active_shape_model.h"
 #include "facesketch/landmarks/landmark_detector.h"
 #include "facesketch/landmarks/landmark_estimator.h"
+#include "facesketch/landmarks/landmark_posterior.h"
 #include "facesketch/landmarks/procrustes_2d.h"
 
 namespace facesketch::python {
@@ -211,6 +213,26 @@ void bind_landmarks(py::module_& m) {
                   "Project #L by 3 model-frame points: #L by 2 pixels.")
       .def_property_readonly("num_landmarks", &LandmarkEstimator::num_landmarks)
       .def_property_readonly("sigma2_ml", &LandmarkEstimator::sigma2_ml);
+  py::class_<LandmarkPosterior>(m, "LandmarkPosterior",
+                                "Gaussian posterior of the 3D landmarks given the 2D ones.")
+      .def_readonly("covariance", &LandmarkPosterior::covariance, "3·#L by 3·#L, mm²")
+      .def_readonly("std_mm", &LandmarkPosterior::std_mm, "#L by 3, mm")
+      .def_readonly("placed", &LandmarkPosterior::placed);
+  m.def(
+      "landmark_posterior",
+      [](const LandmarkEstimator& e, const LandmarkEstimate& est, const std::vector<bool>& observed,
+         const Camera& camera, double pixel_noise_px, double camera_prior_std) {
+        LandmarkPosteriorOptions o;
+        o.pixel_noise_px = pixel_noise_px;
+        o.camera_prior_std = camera_prior_std;
+        py::gil_scoped_release release;
+        return landmark_posterior(e, est, observed, camera, o);
+      },
+      py::arg("estimator"), py::arg("estimate"), py::arg("observed"), py::arg("camera"),
+      py::arg("pixel_noise_px") = 1.0,
+      py::arg("camera_prior_std") = std::numeric_limits<double>::infinity(),
+      "Posterior covariance of an estimate's 3D landmarks (PPCA linearised at the estimate, the "
+      "camera marginalised; landmark_posterior.h).");
 }
 
 }  // namespace facesketch::python

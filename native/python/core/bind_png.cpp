@@ -17,8 +17,7 @@ namespace {
 py::array_t<std::uint8_t> rows_to_numpy(std::vector<std::uint8_t>&& rows, std::size_t height,
                                         std::size_t row_bytes) {
   auto* holder = new std::vector<std::uint8_t>(std::move(rows));
-  py::capsule owner(holder,
-                    [](void* p) { delete static_cast<std::vector<std::uint8_t>*>(p); });
+  py::capsule owner(holder, [](void* p) { delete static_cast<std::vector<std::uint8_t>*>(p); });
   return py::array_t<std::uint8_t>({height, row_bytes}, holder->data(), owner);
 }
 
@@ -31,8 +30,7 @@ void bind_png(py::module_& m) {
         if (channels < 1 || channels > 4)
           throw std::invalid_argument("png_unfilter: channels must be 1..4, got " +
                                       std::to_string(channels));
-        if (bit_depth != 1 && bit_depth != 2 && bit_depth != 4 && bit_depth != 8 &&
-            bit_depth != 16)
+        if (bit_depth != 1 && bit_depth != 2 && bit_depth != 4 && bit_depth != 8 && bit_depth != 16)
           throw std::invalid_argument("png_unfilter: bit_depth must be 1, 2, 4, 8 or 16, got " +
                                       std::to_string(bit_depth));
         const py::buffer_info info = data.request();
@@ -44,8 +42,7 @@ void bind_png(py::module_& m) {
         {
           py::gil_scoped_release release;
           rows = png_unfilter(static_cast<const std::uint8_t*>(info.ptr),
-                              static_cast<std::size_t>(info.size), width, height,
-                              bits_per_pixel);
+                              static_cast<std::size_t>(info.size), width, height, bits_per_pixel);
         }
         const auto h = static_cast<std::size_t>(height);  // > 0: png_unfilter checked it
         const std::size_t row_bytes = rows.size() / h;
@@ -62,14 +59,13 @@ void bind_png(py::module_& m) {
       "(width * height <= 2**28). Releases the GIL.");
   m.def(
       "png_filter",
-      [](const py::array_t<std::uint8_t, py::array::c_style>& raw, int bytes_per_pixel,
-         int filter, int first_row_filter) {
+      [](const py::array_t<std::uint8_t, py::array::c_style>& raw, int bytes_per_pixel, int filter,
+         int first_row_filter) {
         if (raw.ndim() != 2 || raw.shape(0) <= 0 || raw.shape(1) <= 0)
           throw std::invalid_argument(
               "png_filter: raw must be a non-empty uint8 array (height, row_bytes)");
         if (raw.shape(0) > (std::int64_t{1} << 30))
-          throw std::invalid_argument("png_filter: too many rows: " +
-                                      std::to_string(raw.shape(0)));
+          throw std::invalid_argument("png_filter: too many rows: " + std::to_string(raw.shape(0)));
         for (const int f : {filter, first_row_filter})
           if (f < 0 || f > 4)
             throw std::invalid_argument("png_filter: filter types must be 0..4, got " +
@@ -79,9 +75,9 @@ void bind_png(py::module_& m) {
         std::vector<std::uint8_t> out;
         {
           py::gil_scoped_release release;
-          out = png_filter(raw.data(), height, row_bytes, bytes_per_pixel,
-                           static_cast<PngFilter>(filter),
-                           static_cast<PngFilter>(first_row_filter));
+          out =
+              png_filter(raw.data(), height, row_bytes, bytes_per_pixel,
+                         static_cast<PngFilter>(filter), static_cast<PngFilter>(first_row_filter));
         }
         return py::bytes(reinterpret_cast<const char*>(out.data()), out.size());
       },

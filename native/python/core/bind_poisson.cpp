@@ -9,7 +9,6 @@
 
 namespace facesketch::python {
 
-
 namespace {
 
 using FloatArray = py::array_t<float, py::array::c_style | py::array::forcecast>;

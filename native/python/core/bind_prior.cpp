@@ -1,14 +1,15 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <optional>
+
 #include "../bindings.h"
 #include "facesketch/model/build_statistical_model.h"
+#include "facesketch/model/statistical_model.h"
 #include "facesketch/prior/deformation_gradients.h"
 #include "facesketch/prior/eigen_surfaces.h"
 #include "facesketch/prior/gaussian_mixture.h"
 #include "facesketch/prior/pca.h"
 #include "facesketch/prior/polar_decomposition.h"
 #include "facesketch/prior/skin_tone_likelihood.h"
-#include "facesketch/model/statistical_model.h"
 
 namespace facesketch::python {
 

@@ -102,7 +102,7 @@ class StreamReader {
   /// With `doubles`, returns false if any of the float64 values read is not finite (a skipped
   /// entry is validated as far as that is possible without keeping it).
   bool skip(std::uint64_t n, bool doubles = false) {
-    if (n > remaining()) copy(nullptr, n);  // throws "truncated"
+    if (n > remaining()) copy(nullptr, n);      // throws "truncated"
     constexpr std::uint64_t kChunk = 1u << 20;  // a multiple of 8: doubles never straddle
     std::vector<char> buf(static_cast<size_t>(std::min(n, kChunk)));
     bool finite = true;

@@ -94,8 +94,7 @@ std::vector<std::uint8_t> png_unfilter(const std::uint8_t* data, std::size_t siz
   if (size != expected)
     throw std::invalid_argument("png_unfilter: expected " + std::to_string(expected) +
                                 " bytes (height x (1 + row_bytes) = " + std::to_string(h) +
-                                " x (1 + " + std::to_string(n) + ")), got " +
-                                std::to_string(size));
+                                " x (1 + " + std::to_string(n) + ")), got " + std::to_string(size));
   if (data == nullptr) throw std::invalid_argument("png_unfilter: data is null");
   const std::size_t bpp = bits_per_pixel < 8 ? 1 : static_cast<std::size_t>(bits_per_pixel / 8);
 

@@ -58,9 +58,8 @@ void check_options(const ActiveShapeModelOptions& o) {
   if (o.levels < 1 || o.levels > 6 || o.profile_half_length < 1 || o.profile_half_length > 20 ||
       o.search_half_length < 1 || o.search_half_length > 20 || !(o.canonical_face_size >= 32) ||
       !(o.canonical_face_size <= 2048) || !(o.blur_sigma >= 0) || !(o.blur_sigma <= 100) ||
-      !(o.min_explained_variance > 0) ||
-      !(o.min_explained_variance <= 1) || o.max_shape_components < 1 ||
-      !(o.covariance_regularization >= 0))
+      !(o.min_explained_variance > 0) || !(o.min_explained_variance <= 1) ||
+      o.max_shape_components < 1 || !(o.covariance_regularization >= 0))
     throw std::invalid_argument("ActiveShapeModelOptions: a value is out of range (levels " +
                                 std::to_string(o.levels) + ", k " +
                                 std::to_string(o.profile_half_length) + ", n_s " +
@@ -249,8 +248,9 @@ void validate_active_shape_model(const ActiveShapeModel& m, const std::string& s
     fail("the shape total_variance " + std::to_string(m.shape.total_variance) +
          " exceeds that of unit-norm shapes (" + std::to_string(4.0 * n / (n - 1)) + ")");
   const double size = m.canonical_image_size(), reach = 1000.0 * size;
-  if (!(m.pose_scale >= size / 1000.0 && m.pose_scale <= reach) || !std::isfinite(m.pose_rotation) ||
-      !(std::abs(m.pose_translation.x()) <= reach) || !(std::abs(m.pose_translation.y()) <= reach))
+  if (!(m.pose_scale >= size / 1000.0 && m.pose_scale <= reach) ||
+      !std::isfinite(m.pose_rotation) || !(std::abs(m.pose_translation.x()) <= reach) ||
+      !(std::abs(m.pose_translation.y()) <= reach))
     fail("pose (" + std::to_string(m.pose_scale) + ", " + std::to_string(m.pose_rotation) + ", " +
          std::to_string(m.pose_translation.x()) + ", " + std::to_string(m.pose_translation.y()) +
          ") is not a pose in the canonical frame");

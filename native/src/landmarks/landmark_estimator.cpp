@@ -1,8 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "facesketch/landmarks/landmark_estimator.h"
 
-#include "facesketch/error.h"
-
 #include <Eigen/Cholesky>
 #include <Eigen/Dense>
 #include <algorithm>
@@ -10,6 +8,8 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+
+#include "facesketch/error.h"
 
 namespace facesketch {
 namespace {
@@ -107,8 +107,10 @@ void fit_parallel(const std::vector<int>& ids, const Eigen::MatrixXd& uv,
       }
     }
     v.topLeftCorner(nz, nz).triangularView<Eigen::Upper>().solveInPlace(b.topRows(nz));
-    for (Eigen::Index i = 0; i < nz; ++i) sol.row(qr.colsPermutation().indices().coeff(i)) = b.row(i);
-    for (Eigen::Index i = nz; i < 3; ++i) sol.row(qr.colsPermutation().indices().coeff(i)).setZero();
+    for (Eigen::Index i = 0; i < nz; ++i)
+      sol.row(qr.colsPermutation().indices().coeff(i)) = b.row(i);
+    for (Eigen::Index i = nz; i < 3; ++i)
+      sol.row(qr.colsPermutation().indices().coeff(i)).setZero();
   }
   s = sol(0);
   if (!(s > 1e-9)) s = 1e-9;

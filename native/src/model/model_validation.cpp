@@ -73,10 +73,12 @@ void validate_regions(const StatisticalModel& m) {
     const LandmarkRegion& reg = m.regions[r];
     const std::string s = "region." + std::to_string(r);
     if (reg.name.empty()) fail("regions", "region " + std::to_string(r) + " has no name");
-    if (!names.insert(reg.name).second) fail("regions", "region '" + reg.name + "' is listed twice");
+    if (!names.insert(reg.name).second)
+      fail("regions", "region '" + reg.name + "' is listed twice");
     if (reg.landmarks.empty()) fail(s, "landmarks is empty (region '" + reg.name + "')");
     for (size_t i = 0; i < reg.landmarks.size(); ++i)
-      expect_index(reg.landmarks[i], nl, s, "landmark " + std::to_string(i) + " of '" + reg.name + "'");
+      expect_index(reg.landmarks[i], nl, s,
+                   "landmark " + std::to_string(i) + " of '" + reg.name + "'");
     validate_pca(reg.pca, 3 * vector_size(reg.landmarks), s + ".pca", n - 1);
   }
 }
@@ -101,8 +103,8 @@ void validate_deformation(const StatisticalModel& m, bool partial) {
       fail("deformation", "group '" + d.group + "' is listed twice");
     const Eigen::Index size = vector_size(d.subjects);
     if (size < 2)
-      fail(s, "subjects has " + std::to_string(size) + " values (expected >= 2, group '" +
-                  d.group + "')");
+      fail(s, "subjects has " + std::to_string(size) + " values (expected >= 2, group '" + d.group +
+                  "')");
     std::vector<bool> member(static_cast<size_t>(n), false);
     for (Eigen::Index i = 0; i < size; ++i) {
       const int subject = d.subjects[i];

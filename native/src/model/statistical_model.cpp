@@ -168,9 +168,9 @@ Pca get_pca_without_components(ArrayArchive& a, const std::string& p) {
 }  // namespace
 
 StatisticalModel load_statistical_model(const std::string& path, const ModelSections& sections) {
-  ArrayArchive a = ArrayArchive::load(path, StatisticalModel::kKind,
-                                      StatisticalModel::kFormatVersion,
-                                      skipped_entries(path, sections));
+  ArrayArchive a =
+      ArrayArchive::load(path, StatisticalModel::kKind, StatisticalModel::kFormatVersion,
+                         skipped_entries(path, sections));
   StatisticalModel m;
   try {
     m.mean_vertices = a.matrix("template.mean_vertices");
@@ -204,8 +204,8 @@ StatisticalModel load_statistical_model(const std::string& path, const ModelSect
       d.loaded = a.has(p + ".stretch.components");
       d.log_rotation = d.loaded ? get_pca(a, p + ".log_rotation")
                                 : get_pca_without_components(a, p + ".log_rotation");
-      d.stretch = d.loaded ? get_pca(a, p + ".stretch")
-                           : get_pca_without_components(a, p + ".stretch");
+      d.stretch =
+          d.loaded ? get_pca(a, p + ".stretch") : get_pca_without_components(a, p + ".stretch");
       m.deformation.push_back(std::move(d));
     }
     m.skin_tones.weights = vec(a.matrix("skin_tones.weights"));

@@ -20,6 +20,32 @@ double box_distance2(const Eigen::Vector3d& p, const Eigen::Vector3d& lo,
   return d.squaredNorm();
 }
 
+/// The parameter t in [0, 1] of the closest point on an edge: num / den clamped (Ericson,
+/// Real-Time Collision Detection 5.1.5: d1 / (d1 - d3) on AB, d2 / (d2 - d6) on AC,
+/// (d4 - d3) / ((d4 - d3) + (d5 - d6)) on BC; a degenerate triangle's edge u -> v:
+/// (p - u) . (v - u) / |v - u|^2); 0 when den is not positive (a zero-length edge).
+double edge_parameter(double num, double den) {
+  return den > 0 ? std::clamp(num / den, 0.0, 1.0) : 0.0;
+}
+
+/// Ericson's vertex- and edge-region tests at one corner X of the triangle A X Y (X = B with
+/// Y = C, or X = C with Y = B), from dx = (X - A).(p - A), dy = (Y - A).(p - A),
+/// ex = (X - A).(p - X) and ey = (Y - A).(p - X). ``hit``: the closest point is A + t (X - A)
+/// (t = 1: the vertex region of X; t in [0, 1]: the edge AX); else ``v`` = dx ey - ex dy is the
+/// barycentric numerator Ericson calls vc (X = B) or vb (X = C), for the face region.
+struct CornerRegion {
+  bool hit;
+  double t;
+  double v;
+};
+
+CornerRegion corner_region(double dx, double dy, double ex, double ey) {
+  if (ex >= 0 && ey <= ex) return {true, 1.0, 0.0};  // vertex X
+  const double v = dx * ey - ex * dy;
+  if (v <= 0 && dx >= 0 && ex <= 0) return {true, edge_parameter(dx, dx - ex), v};  // edge AX
+  return {false, 0.0, v};
+}
+
 // A zero-area triangle (collinear or repeated corners): the best point of its three edges.
 Eigen::Vector3d degenerate_barycentric(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
                                        const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
@@ -28,7 +54,7 @@ Eigen::Vector3d degenerate_barycentric(const Eigen::Vector3d& p, const Eigen::Ve
   auto edge = [&](const Eigen::Vector3d& u, const Eigen::Vector3d& v, int iu, int iv) {
     const Eigen::Vector3d e = v - u;
     const double len2 = e.squaredNorm();
-    const double t = len2 > 0 ? std::clamp(e.dot(p - u) / len2, 0.0, 1.0) : 0.0;
+    const double t = edge_parameter(e.dot(p - u), len2);
     const double d2e = (u + t * e - p).squaredNorm();
     if (d2e < best_d2) {
       best_d2 = d2e;
@@ -54,28 +80,17 @@ Eigen::Vector3d closest_point_barycentric(const Eigen::Vector3d& p, const Eigen:
     return degenerate_barycentric(p, a, b, c);
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
   if (d1 <= 0 && d2 <= 0) return {1, 0, 0};  // vertex A
-  const Eigen::Vector3d bp = p - b;
+  const Eigen::Vector3d bp = p - b, cp = p - c;
   const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return {0, 1, 0};  // vertex B
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) {  // edge AB
-    const double den = d1 - d3;
-    const double t = den > 0 ? std::clamp(d1 / den, 0.0, 1.0) : 0.0;
-    return {1 - t, t, 0};
-  }
-  const Eigen::Vector3d cp = p - c;
+  const CornerRegion at_b = corner_region(d1, d2, d3, d4);  // vertex B or edge AB
+  if (at_b.hit) return {1 - at_b.t, at_b.t, 0};
   const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return {0, 0, 1};  // vertex C
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) {  // edge AC
-    const double den = d2 - d6;
-    const double t = den > 0 ? std::clamp(d2 / den, 0.0, 1.0) : 0.0;
-    return {1 - t, 0, t};
-  }
+  const CornerRegion at_c = corner_region(d2, d1, d6, d5);  // vertex C or edge AC
+  if (at_c.hit) return {1 - at_c.t, 0, at_c.t};
+  const double vc = at_b.v, vb = at_c.v;
   const double va = d3 * d6 - d5 * d4;
   if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {  // edge BC
-    const double den = (d4 - d3) + (d5 - d6);
-    const double t = den > 0 ? std::clamp((d4 - d3) / den, 0.0, 1.0) : 0.0;
+    const double t = edge_parameter(d4 - d3, (d4 - d3) + (d5 - d6));
     return {0, 1 - t, t};
   }
   const double den = va + vb + vc;

@@ -226,7 +226,8 @@ void DeformationGradientSolver::solve(const Eigen::Ref<const MatrixXdR>& g,
     for (int i = 0; i < n; ++i) {
       double s0 = 0.0, s1 = 0.0, s2 = 0.0;
       for (int p = outer[i]; p < outer[i + 1]; ++p) {
-        const double* b = stride == 9 ? a + offset[p] : a + (offset[p] / 9) * stride + offset[p] % 9;
+        const double* b =
+            stride == 9 ? a + offset[p] : a + (offset[p] / 9) * stride + offset[p] % 9;
         const double w = value[p];
         s0 += w * b[0];
         s1 += w * b[3];
@@ -238,8 +239,7 @@ void DeformationGradientSolver::solve(const Eigen::Ref<const MatrixXdR>& g,
     }
     for (size_t i = 0; i < constrained_.size(); ++i) {
       double* zr = z + 3 * constraint_rows_[i];
-      for (int r = 0; r < 3; ++r)
-        zr[r] += weight_ * targets(static_cast<Eigen::Index>(i), r);
+      for (int r = 0; r < 3; ++r) zr[r] += weight_ * targets(static_cast<Eigen::Index>(i), r);
     }
   }
 
@@ -309,7 +309,7 @@ void DeformationGradientSolver::solve(const Eigen::Ref<const MatrixXdR>& g,
 // column-major product op_ * x does; kernel(j, c, s) receives the three sums s[r].
 template <class Kernel>
 void DeformationGradientSolver::residual_rows(const Eigen::Ref<const MatrixXdR>& v,
-                                             Kernel&& kernel) const {
+                                              Kernel&& kernel) const {
   if (v.rows() != num_vertices_ || v.cols() != 3)
     throw std::invalid_argument("DeformationGradientSolver: vertices must be #V by 3");
   const int* outer = op_rows_.outer.data();

@@ -70,12 +70,12 @@ class LandmarkEstimator {
 
    private:
     friend class LandmarkEstimator;
-    std::vector<int> ids, dims;         // placed landmarks; their x, y coordinates in the PPCA
-    Eigen::MatrixXd uv, centred, cov;   // placed 2D points (n by 2)
-    Eigen::MatrixXd wo, wtw, m, minv;   // W of the observed coordinates, WᵀW, M, M⁻¹
+    std::vector<int> ids, dims;        // placed landmarks; their x, y coordinates in the PPCA
+    Eigen::MatrixXd uv, centred, cov;  // placed 2D points (n by 2)
+    Eigen::MatrixXd wo, wtw, m, minv;  // W of the observed coordinates, WᵀW, M, M⁻¹
     Eigen::VectorXd mo, flat, xo, r, wtr, fem, wf, fcoef;
     Eigen::LLT<Eigen::MatrixXd> llt;
-    Eigen::MatrixXd a;                  // the parallel camera's least squares
+    Eigen::MatrixXd a;  // the parallel camera's least squares
     Eigen::VectorXd b;
     Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr;
     MatrixXdR mean_points, projected;
@@ -96,8 +96,8 @@ class LandmarkEstimator {
   /// The same into `result` with the caller's workspace: no allocation after the first call.
   /// On an exception `result` is left unspecified.
   void estimate(const Eigen::Ref<const MatrixXdR>& points, const std::vector<bool>& observed,
-                const Camera& camera, const LandmarkEstimatorOptions& options,
-                Workspace& workspace, LandmarkEstimate& result) const;
+                const Camera& camera, const LandmarkEstimatorOptions& options, Workspace& workspace,
+                LandmarkEstimate& result) const;
 
   /// Project #L by 3 model-frame points with a camera (centre C or parallel scale s): #L by 2.
   static MatrixXdR project(const Eigen::Ref<const MatrixXdR>& points, const Camera& camera,
@@ -105,6 +105,8 @@ class LandmarkEstimator {
 
   int num_landmarks() const { return num_landmarks_; }
   double sigma2_ml() const { return sigma2_ml_; }
+  /// The PPCA loadings W = U_q (Λ_q − σ²_ML I)^½: 3·#L by #K (landmark_posterior.h uses them).
+  const Eigen::MatrixXd& loadings() const { return w_; }
 
  private:
   static void project_into(const Eigen::Ref<const MatrixXdR>& points, const Camera& camera,

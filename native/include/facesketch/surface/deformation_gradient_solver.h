@@ -86,12 +86,12 @@ class DeformationGradientSolver {
     std::vector<int> outer, inner;
     std::vector<double> value;
   };
-  Rows op_rows_;    // T by rows (the 3 weights of each gradient row)
-  Rows rhs_rows_;   // TᵀM by rows in the factor's order (row P(v)); inner: column 3j + c as 9j + c
-  Eigen::VectorXd inv_d_;          // 1/D of the factorisation P N Pᵀ = L D Lᵀ
+  Rows op_rows_;   // T by rows (the 3 weights of each gradient row)
+  Rows rhs_rows_;  // TᵀM by rows in the factor's order (row P(v)); inner: column 3j + c as 9j + c
+  Eigen::VectorXd inv_d_;             // 1/D of the factorisation P N Pᵀ = L D Lᵀ
   std::vector<int> constraint_rows_;  // P(c) of each constrained vertex c
-  std::vector<int> perm_cycles_;   // P's cycles of length > 1, each followed by -1
-  bool direct_solve_ = false;      // the factor has the layout the direct path assumes
+  std::vector<int> perm_cycles_;      // P's cycles of length > 1, each followed by -1
+  bool direct_solve_ = false;         // the factor has the layout the direct path assumes
 
   void check_gradients(const Eigen::Ref<const MatrixXdR>& g) const;
   void check_targets(const Eigen::Ref<const MatrixXdR>& targets) const;

@@ -82,18 +82,18 @@ class SurfaceSolver {
 
    private:
     friend class SurfaceSolver;
-    struct Triangle {              // per-triangle state at the last evaluated c
-      Eigen::Matrix3d rot, rs;     // exp(log R_j(c)) and R·S
-      Eigen::Vector3d omega;       // log R_j(c)
+    struct Triangle {                      // per-triangle state at the last evaluated c
+      Eigen::Matrix3d rot, rs;             // exp(log R_j(c)) and R·S
+      Eigen::Vector3d omega;               // log R_j(c)
       double theta, sin_theta, cos_theta;  // ‖ω‖ and its sine and cosine
     };
     void reserve(int num_triangles, int num_vertices, int count);
     std::vector<Triangle> triangle;
-    MatrixXdR a, e;                // targets A(c) and residual T x − A (#F by 9)
-    MatrixXdR x, xn;               // current and trial vertices
-    Eigen::VectorXd f3, f6;        // blended log R, S (evaluate), their adjoints (descent)
+    MatrixXdR a, e;          // targets A(c) and residual T x − A (#F by 9)
+    MatrixXdR x, xn;         // current and trial vertices
+    Eigen::VectorXd f3, f6;  // blended log R, S (evaluate), their adjoints (descent)
     Eigen::VectorXd c, cn, step, g, g2;
-    Eigen::MatrixXd h, hd;         // Gauss–Newton matrix, damped
+    Eigen::MatrixXd h, hd;  // Gauss–Newton matrix, damped
     Eigen::LDLT<Eigen::MatrixXd> ldlt;
   };
 
@@ -141,9 +141,8 @@ class SurfaceSolver {
 
  private:
   void check_blend(const Eigen::Ref<const MatrixXdR>& cartoon, double beta) const;
-  void run(const MeshIkExamples& examples, const Eigen::Ref<const MatrixXdR>* cartoon,
-           double beta, const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws,
-           SurfaceResult& result) const;
+  void run(const MeshIkExamples& examples, const Eigen::Ref<const MatrixXdR>* cartoon, double beta,
+           const Eigen::Ref<const MatrixXdR>& targets, Workspace& ws, SurfaceResult& result) const;
 
   SurfaceSolverOptions options_;
   DeformationGradientSolver solver_;
