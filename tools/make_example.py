@@ -64,13 +64,14 @@ def main() -> int:
     from facesketch.core import landmark_file, native
     from facesketch.core.obj import write_obj
 
-    model_dir = Path(a.model)
+    from facesketch.building import model_folder
+
+    folder = model_folder.of(a.model)
     fs = native.load()
-    m = fs.load_statistical_model(str(model_dir / "model.fsm"))
-    subjects = json.loads((model_dir / "dataset" / "subjects.json").read_text())["subjects"]
-    heldout = [s for s in subjects if s.get("split") == "heldout"]
+    m = fs.load_statistical_model(str(folder.model_file))
+    heldout = folder.subjects("heldout")
     subj = heldout[0]
-    verts = np.load(model_dir / "dataset" / "heldout_vertices.npy")[0]
+    verts = np.load(folder.vertices_file("heldout"))[0]
     ids = [int(i) for i in np.asarray(m.landmark_vertices)]
     assert len(ids) == 83
 

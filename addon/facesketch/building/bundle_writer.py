@@ -18,6 +18,7 @@ from . import dataset as _dataset
 from . import expression_table as _expression_table
 from . import head_assets as _head_assets
 from . import makehuman as _mh
+from . import model_folder as _folder
 
 
 def _summary(subjects: list[dict]) -> dict:
@@ -118,10 +119,10 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
     ``dataset/``) into ``out`` (default ``<model_dir>/bundle``), replacing it atomically.
     ``head``: also build the head assets from the open data ``data`` (default
     ``$FACESKETCH_DATA``, else ../shared/data)."""
-    model_dir = Path(model_dir)
+    folder = _folder.of(model_dir)
     project_data = Path(project_data)
-    out = Path(out) if out else model_dir / _bundle.SUBDIR
-    subjects_doc = json.loads((model_dir / "dataset" / "subjects.json").read_text())
+    out = Path(out) if out else folder.bundle_dir
+    subjects_doc = folder.subjects_doc()
     subjects = subjects_doc["subjects"]
     train = [s for s in subjects if s["split"] == "train"]
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
@@ -129,8 +130,8 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
         shutil.rmtree(tmp)
     (tmp / _bundle.TEXTURE_DIR).mkdir(parents=True)
     try:
-        shutil.copyfile(model_dir / _bundle.MODEL_FILE, tmp / _bundle.MODEL_FILE)
-        shutil.copyfile(model_dir / _bundle.MEAN_TEXTURE, tmp / _bundle.MEAN_TEXTURE)
+        shutil.copyfile(folder.model_file, tmp / _bundle.MODEL_FILE)
+        shutil.copyfile(folder.mean_texture_file, tmp / _bundle.MEAN_TEXTURE)
         for name in _bundle.TABLES:
             shutil.copyfile(project_data / name, tmp / name)
         (tmp / _bundle.CREDITS).write_text(_bundle.CREDITS_TEXT, encoding="utf-8")
@@ -139,7 +140,7 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
             # subjects beyond the build's texture_count share a textured subject's file
             rel = f"{_bundle.TEXTURE_DIR}/{Path(s['texture']).name}"
             if not (tmp / rel).is_file():
-                shutil.copyfile(model_dir / "dataset" / s["texture"], tmp / rel)
+                shutil.copyfile(folder.dataset_file(s["texture"]), tmp / rel)
             entry = {"subject_id": s["subject_id"], "gender": s["gender"],
                      "ethnicity": s["ethnicity"], "texture": rel}
             if "skin" in s and "tone" in s:
@@ -156,9 +157,8 @@ def write(model_dir: os.PathLike | str, project_data: os.PathLike | str,
                "texture_size": subjects_doc.get("settings", {}).get("texture_size")}
         if head_doc is not None:
             doc["head"] = head_doc
-        doc["size_calibration"] = _size_calibration(model_dir / _bundle.MODEL_FILE,
-                                                    model_dir / "dataset" / "train_vertices.npy",
-                                                    progress)
+        doc["size_calibration"] = _size_calibration(folder.model_file,
+                                                    folder.vertices_file("train"), progress)
         (tmp / _bundle.MANIFEST).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         if out.exists():

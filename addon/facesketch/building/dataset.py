@@ -39,6 +39,7 @@ from . import generator as _generator
 from . import ict as _ict
 from ..core import landmarks83 as _lm
 from . import makehuman as _mh
+from . import model_folder as _folder
 from . import wide_heldout as _wide
 from ..core import native as _native
 from ..core import obj as _obj
@@ -216,6 +217,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     s = settings or BuildSettings()
     data = Path(_data_dir(data))
     out = Path(model_dir(out))
+    folder = _folder.of(out)
     if not (data / "makehuman" / "base.obj").is_file():
         raise FileNotFoundError(f"{data}: open data not found (expected makehuman/base.obj); set "
                                 "$FACESKETCH_DATA or pass --data")
@@ -273,7 +275,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
 
     # Textures: each skin image resampled once into the template layout, then blended per subject.
     size = s.texture_size
-    tex_dir = out / "dataset" / "textures"
+    tex_dir = folder.textures_dir
     if tex_dir.exists():
         shutil.rmtree(tex_dir)
     tex_dir.mkdir(parents=True, exist_ok=True)
@@ -307,7 +309,7 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
     for sub_id, src in share.items():
         x, y = by_id[sub_id], by_id[src]
         x.skin, x.tone, x.forehead_rgb = y.skin, y.tone, y.forehead_rgb
-    _images.write_image(mean_tex.astype(np.float32), out / "mean_texture.png", level=6)
+    _images.write_image(mean_tex.astype(np.float32), folder.mean_texture_file, level=6)
     t0 = lap("textures", t0)
 
     train = [x for x in subjects if x.split == "train"]
@@ -334,28 +336,28 @@ def build(data: Path | str | None = None, out: Path | str | None = None,
         metadata_json=json.dumps(metadata))
     t0 = lap("statistical_model", t0)
 
-    ds = out / "dataset"
-    np.save(ds / "train_vertices.npy", train_v)
-    np.save(ds / "heldout_vertices.npy", held_v)
+    np.save(folder.vertices_file("train"), train_v)
+    np.save(folder.vertices_file("heldout"), held_v)
     wide_subjects, wide_v = _wide.generate(transfer, data)
-    _wide.write(ds, wide_subjects, wide_v)
+    _wide.write(folder.dataset, wide_subjects, wide_v)
     doc = {"format": "facesketch.dataset", "version": 1, "settings": s.as_dict(),
            "landmark_vertices": [int(i) for i in lm_vertices], "subjects": []}
     for x in subjects:
         entry = _generator.subject_entry(x.shape, x.split, x.identity)
         entry.update({"skin": x.skin, "tone": x.tone,
                       "forehead_rgb": [round(float(c), 5) for c in x.forehead_rgb],
-                      "texture": f"textures/{share.get(x.subject_id, x.subject_id)}.png",
+                      "texture": (folder.textures_dir / f"{share.get(x.subject_id, x.subject_id)}.png")
+                      .relative_to(folder.dataset).as_posix(),
                       "landmarks3d": np.round(x.vertices[lm_vertices], 4).tolist()})
         doc["subjects"].append(entry)
-    (ds / "subjects.json").write_text(json.dumps(doc, indent=1) + "\n")
-    _write_mean_face(out / "mean_face.obj", np.asarray(model.mean_vertices), tmpl)
-    model.save(str(out / "model.fsm"))
-    _ict.save_registration_report(transfer, out / "registration.json")
+    folder.subjects_file.write_text(json.dumps(doc, indent=1) + "\n")
+    _write_mean_face(folder.mean_face_file, np.asarray(model.mean_vertices), tmpl)
+    model.save(str(folder.model_file))
+    _ict.save_registration_report(transfer, folder.registration_report)
     t0 = lap("write", t0)
     timings["total"] = round((time.perf_counter() - t_all) * 1000.0, 1)
-    report = {"timings_ms": timings, "model_file": str(out / "model.fsm"),
+    report = {"timings_ms": timings, "model_file": str(folder.model_file),
               "train": len(train), "heldout": len(held), "registration": transfer.stats}
-    (out / "build_report.json").write_text(json.dumps(report, indent=1) + "\n")
+    folder.build_report.write_text(json.dumps(report, indent=1) + "\n")
     _log(progress, f"  total: {timings['total'] / 1000:.2f} s")
     return report

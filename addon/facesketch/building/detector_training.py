@@ -16,6 +16,7 @@ import numpy as np
 from ..core import images as _images
 from ..core import landmark_file as _lf
 from ..core import native as _native
+from . import model_folder as _folder
 
 
 def training_examples(manifest_dir: os.PathLike | str) -> list[tuple[Path, np.ndarray]]:
@@ -89,7 +90,8 @@ def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progres
               "(tools/facesketch detect and the add-on's Detect will refuse)", file=sys.stderr)
         return False
     t0 = time.perf_counter()
-    sketch_dir = out / "sketches" / "train"
+    folder = _folder.of(out)
+    sketch_dir = folder.sketches("train")
     n_train = len(sketches.load_split(out, "train")[0])
     manifest = sketches.render_sketch_set(out, "train", sketch_dir, variants=DETECTOR_VARIANTS,
                                           seed=0, blender=blender_exe, jobs=jobs,
@@ -97,7 +99,7 @@ def build_detector(out: Path, blender: str | None = None, jobs: int = 2, progres
                                           progress=progress)
     t1 = time.perf_counter()
     asm = train(training_examples(sketch_dir), progress=progress)
-    add_to_model(out / "model.fsm", asm,
+    add_to_model(folder.model_file, asm,
                  {"sketch_set": str(sketch_dir), "sketch_set_key": manifest["key"],
                   "render_s": round(t1 - t0, 1),
                   "train_s": round(time.perf_counter() - t1, 1)})

@@ -99,6 +99,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..core import landmark_file as _lf
+from . import model_folder as _folder
 from ..core.paths import REPO_DIR, model_dir as _model_dir
 
 FORMAT = "facesketch.sketch_set"
@@ -570,8 +571,8 @@ def load_split(model_dir: os.PathLike | str | None, split: str):
     from ..core.obj import read_obj
 
     d = _model_dir(model_dir)
-    ds = d / "dataset"
-    need = [ds / "subjects.json", ds / f"{split}_vertices.npy", d / "mean_face.obj"]
+    folder = _folder.of(d)
+    need = [folder.subjects_file, folder.vertices_file(split), folder.mean_face_file]
     for p in need:
         if not p.is_file():
             raise FileNotFoundError(f"{p}: not found; build the model with "

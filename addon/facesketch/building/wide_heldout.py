@@ -129,7 +129,9 @@ def ensure(model_dir: Path | str, data: Path | str | None = None,
     from . import template as _template
     from ..core.paths import data_dir as _data_dir
 
-    dset = Path(model_dir) / "dataset"
+    from . import model_folder as _folder
+
+    dset = _folder.of(model_dir).dataset
     hit = load(dset, settings)
     if hit is not None:
         return hit

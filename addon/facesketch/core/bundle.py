@@ -63,6 +63,8 @@ TABLES = ("landmarks83.json", "template.json")
 CREDITS = "CREDITS.md"
 #: Where build-model puts the bundle inside a model directory.
 SUBDIR = "bundle"
+#: The model directory's dataset folder beside it (its layout: building/model_folder.py).
+DATASET_DIR = "dataset"
 
 CREDITS_TEXT = """# FaceSketch model bundle: credits and licences
 
@@ -197,7 +199,7 @@ class ModelBundle:
     def build_dir(self) -> Path | None:
         """The model directory the bundle was built into (evaluation data), if it is one."""
         parent = self.root.parent
-        return parent if self.root.name == SUBDIR and (parent / "dataset").is_dir() else None
+        return parent if self.root.name == SUBDIR and (parent / DATASET_DIR).is_dir() else None
 
     def check_model(self, model) -> None:
         """Refuse a bundle whose manifest and model file disagree (BundleError naming it)."""

@@ -112,10 +112,10 @@ def cmd_build_model(args) -> int:
     out = model_dir(args.out)
     say = None if args.quiet else print
     if args.bundle_only:
-        from ..building import bundle_writer
+        from ..building import bundle_writer, model_folder
         from .paths import project_data_dir
 
-        if not (out / "model.fsm").is_file() or not (out / "dataset" / "subjects.json").is_file():
+        if not model_folder.of(out).is_built():
             raise CliError(f"{out}: no built model to make a bundle of (run build-model first)")
         try:
             bundle_writer.write(out, project_data_dir(), data=data_dir(args.data), progress=say)

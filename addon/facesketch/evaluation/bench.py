@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core import reconstruct as _rec
 from ..core import images as _images
+from ..building import model_folder as _folder
 
 
 def _median_ms(fn, repeat: int) -> float:
@@ -46,7 +47,7 @@ def run(model: str | None = None, repeat: int = 15, build: bool = False, data: s
     rows.append(("model load (Reconstructor, first)", (time.perf_counter() - t0) * 1000.0))
     rows.append(("model file load (median)",
                  _median_ms(lambda: fs.load_statistical_model(str(rec.model_file)), max(3, repeat // 3))))
-    held = np.load(rec.model_dir / "dataset" / "heldout_vertices.npy")
+    held = np.load(_folder.of(rec.model_dir).vertices_file("heldout"))
     x = held[0][rec.landmark_vertices]
     from ..core import landmark_file
 
@@ -161,7 +162,7 @@ def _head_rows(rec, lm3, settings, repeat: int) -> list[tuple[str, float]]:
 def _scaling(rec, repeat: int) -> list[tuple[str, float]]:
     """The same MeshIK solve on a 4x subdivided template (about 8k vertices)."""
     fs = rec.fs
-    tv = np.load(rec.model_dir / "dataset" / "train_vertices.npy")
+    tv = np.load(_folder.of(rec.model_dir).vertices_file("train"))
     v2, f2, edges = subdivide(rec.mean, rec.triangles)
     subs = np.concatenate([tv, 0.5 * (tv[:, edges[:, 0]] + tv[:, edges[:, 1]])], axis=1)
     m = rec.model
@@ -174,7 +175,7 @@ def _scaling(rec, repeat: int) -> list[tuple[str, float]]:
     mean2 = np.asarray(model2.mean_vertices)
     solver = fs.SurfaceSolver(mean2, f2, rec.landmark_vertices)
     ex = solver.prepare(fs.eigen_surfaces(model2.deformation_group("female_european")))
-    held = np.load(rec.model_dir / "dataset" / "heldout_vertices.npy")
+    held = np.load(_folder.of(rec.model_dir).vertices_file("heldout"))
     targets = held[0][rec.landmark_vertices]
     label = f"3D landmarks -> mesh (meshik, {len(v2)} vertices)"
     return [(label, _median_ms(lambda: solver.solve(ex, targets), max(3, repeat // 3))),

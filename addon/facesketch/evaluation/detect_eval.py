@@ -30,6 +30,7 @@ from ..core import reconstruct as _rc
 from .evaluate import aligned_errors
 from ..core.paths import REPO_DIR
 from ..core import images as _images
+from ..building import model_folder as _folder
 
 REGIONS = {"eyes": range(0, 16), "brows": range(16, 36), "nose": range(36, 48),
            "mouth": range(48, 68), "outline": range(68, 83)}
@@ -129,17 +130,16 @@ def run(model=None, sketch_dir=None, blender=None, end_to_end: bool = True,
             raise ValueError(f"unknown held-out sketch set {name!r} (expected one of "
                              f"{', '.join(_ss.ALL_SETS)})")
     if sketch_dir is not None or sets == ("heldout",):
-        d = Path(sketch_dir) if sketch_dir else rec.model_dir / "sketches" / "heldout"
+        d = Path(sketch_dir) if sketch_dir else _folder.of(rec.model_dir).sketches("heldout")
         found = {"heldout": (d, _sk.render_sketch_set(rec.model_dir, "heldout", d, variants=1,
                                                       seed=0, blender=blender, jobs=1,
                                                       progress=progress))}
         sets = ("heldout",)
     else:
         found = _ss.sketch_sets(rec.model_dir, blender=blender, progress=progress)
-    dset = rec.model_dir / "dataset"
-    truth_all = np.load(dset / "heldout_vertices.npy")
-    held = [s for s in json.loads((dset / "subjects.json").read_text())["subjects"]
-            if s["split"] == "heldout"]
+    folder = _folder.of(rec.model_dir)
+    truth_all = np.load(folder.vertices_file("heldout"))
+    held = folder.subjects("heldout")
     results, arrays = {}, {}
     for name in sets:
         d, manifest = found[name]

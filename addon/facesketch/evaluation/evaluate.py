@@ -31,6 +31,7 @@ from ..core import landmark_file as _lf
 from ..core import options as _options
 from ..core import reconstruct as _rc
 from ..core import surfaces as _surfaces
+from ..building import model_folder as _folder
 from ..core.paths import REPO_DIR, project_data_dir
 from ..building import wide_heldout as _wide
 
@@ -213,11 +214,10 @@ def heldout_set(rec, name: str = "heldout", data=None, progress=None) -> tuple[l
     ``heldout`` (the first set, from the training generator) or ``wide`` (the second,
     :mod:`..building.wide_heldout`; made from the open data ``data`` and cached when the model
     directory does not hold it yet)."""
-    dset = rec.model_dir / "dataset"
     if name == "heldout":
-        truth_all = np.load(dset / "heldout_vertices.npy")
-        held = [s for s in json.loads((dset / "subjects.json").read_text())["subjects"]
-                if s["split"] == "heldout"]
+        folder = _folder.of(rec.model_dir)
+        truth_all = np.load(folder.vertices_file("heldout"))
+        held = folder.subjects("heldout")
     elif name == _wide.NAME:
         ws = _wide.ensure(rec.model_dir, data, progress=progress)
         held, truth_all = ws.subjects, ws.vertices

@@ -48,6 +48,7 @@ import numpy as np
 
 from ..core import images as _images
 from ..core import landmark_file as _lf
+from ..building import model_folder as _folder
 
 #: Renderer styles (sketches.STYLES) evaluated as style-shifted sets.
 RENDERER_SETS = ("creases",)
@@ -279,14 +280,14 @@ def sketch_sets(model_dir: Path, blender=None, progress=print) -> dict[str, tupl
     not cached (one Blender process)."""
     from ..building import sketches as _sk
 
-    base = Path(model_dir) / "sketches"
+    folder = _folder.of(model_dir)
     out = {}
     for name in ("heldout",) + RENDERER_SETS:
-        d = base / ("heldout" if name == "heldout" else f"heldout_{name}")
+        d = folder.sketches("heldout" if name == "heldout" else f"heldout_{name}")
         out[name] = (d, _sk.render_sketch_set(model_dir, "heldout", d, variants=1, seed=0,
                                               blender=blender, jobs=1, style=name,
                                               progress=progress))
     for name in TRANSFORM_SETS:
-        d = base / f"heldout_{name}"
+        d = folder.sketches(f"heldout_{name}")
         out[name] = (d, transform_set(out["heldout"][0], name, d, progress=progress))
     return out
